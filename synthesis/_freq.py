@@ -1,0 +1,73 @@
+"""Low-level frequency-response helpers shared by :mod:`synthesis.norms` and
+:mod:`synthesis.hinfstruct`.
+
+Frequency responses are arrays shaped ``(n_omega, ny, nu)`` (style guide, item 7).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import control
+
+
+def ss_matrices(sys: control.StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(A, B, C, D)`` of a state-space system as float arrays (2-D, possibly empty)."""
+    A = np.atleast_2d(np.asarray(sys.A, dtype=float))
+    B = np.asarray(sys.B, dtype=float)
+    C = np.asarray(sys.C, dtype=float)
+    D = np.asarray(sys.D, dtype=float)
+    n = A.shape[0] if A.size else 0
+    A = A.reshape(n, n)
+    B = B.reshape(n, sys.ninputs)
+    C = C.reshape(sys.noutputs, n)
+    D = D.reshape(sys.noutputs, sys.ninputs)
+    return A, B, C, D
+
+
+def freq_resp_matrices(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: np.ndarray
+) -> np.ndarray:
+    """Frequency response ``C (j w I - A)^-1 B + D`` for every ``w`` in ``omega``.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        State-space matrices (continuous time).
+    omega : ndarray
+        Frequencies in rad/s, shape ``(n_omega,)``; ``np.inf`` gives ``D``.
+
+    Returns
+    -------
+    ndarray
+        Complex array of shape ``(n_omega, ny, nu)``.
+    """
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    ny, nu = D.shape
+    n = A.shape[0]
+    out = np.empty((omega.size, ny, nu), dtype=complex)
+    out[:] = D
+    finite = np.isfinite(omega)
+    if n == 0 or not finite.any():
+        return out
+    w = omega[finite]
+    # Batched resolvent: (jw I - A) X = B for all w at once.
+    M = 1j * w[:, None, None] * np.eye(n)[None, :, :] - A[None, :, :]
+    X = np.linalg.solve(M, np.broadcast_to(B, (w.size, n, nu)).astype(complex))
+    out[finite] = D[None, :, :] + C[None, :, :] @ X
+    return out
+
+
+def sigma_max_of(H: np.ndarray) -> np.ndarray:
+    """Largest singular value of each matrix of a ``(n_omega, ny, nu)`` stack."""
+    if H.shape[1] == 0 or H.shape[2] == 0:
+        return np.zeros(H.shape[0])
+    return np.linalg.svd(H, compute_uv=False)[:, 0]
+
+
+def pole_frequency_range(poles: np.ndarray, default: tuple[float, float] = (1e-2, 1e2)) -> tuple[float, float]:
+    """Smallest and largest nonzero pole magnitude (rad/s), or ``default`` if none."""
+    mag = np.abs(np.asarray(poles))
+    mag = mag[np.isfinite(mag) & (mag > 1e-10)]
+    if mag.size == 0:
+        return default
+    return float(mag.min()), float(mag.max())

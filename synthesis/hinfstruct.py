@@ -1,0 +1,796 @@
+"""Structured (static-gain) H-infinity synthesis by multi-start nonsmooth-friendly NLP.
+
+Problem: given generalised plants ``P_1..P_m`` (``control.StateSpace``, last ``nmeas`` outputs
+are measurements, last ``ncon`` inputs are controls), find a static gain ``K`` (``ncon x nmeas``,
+some entries possibly fixed, elementwise bounds) minimising ``max_p ||Fl(P_p, K)||_inf``.
+
+Method (chosen after a prototype comparison; a per-frequency PSD/Cholesky NLP was 40-200x
+slower and did not converge):
+
+* epigraph NLP on a frequency grid ``w_i``::
+
+      min gamma  s.t.  sigma_max(T_p(j w_i; K)) <= gamma,   alpha(A_cl,p(K)) <= -eps
+
+  solved by IPOPT (CasADi) with a limited-memory Hessian. The singular values are a
+  ``casadi.Callback`` with the analytic gradient ``d sigma = Re(u^H dT v)``; the closed loop on the
+  grid is ``T = P11 + P12 K (I - P22 K)^-1 P21`` from the open-loop responses computed once per
+  grid, so ``dT = P12 (I - K P22)^-1 dK (I - P22 K)^-1 P21``. ``alpha`` is the spectral
+  abscissa with the eigenvalue-perturbation gradient ``Re(w^H dA v / w^H v)``.
+* random starts (seeded ``numpy.random.Generator``), in scaled variables ``x = K / K_scale``;
+  unstable starts go through a stabilising phase (smoothed spectral abscissa minimised by
+  L-BFGS-B, then the exact abscissa, then random perturbations) until ``alpha < -eps``;
+* certification: the exact norm (:func:`synthesis.norms.hinf_norm`) of the returned closed loop;
+  its peak frequency is added to the grid and the NLP re-solved from the current point until the
+  gridded value is within ``tol`` (relative) of the exact one.
+
+The gridded value ``gamma_grid`` is a *lower bound* over the grid; ``gamma`` is always the
+*exact* norm of the returned gain's closed loop (worst over the plants). The optimum is local:
+multi-start reduces, but does not remove, the risk of a poor local minimum.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+import control
+import scipy.linalg as sla
+from scipy.optimize import minimize
+
+from ._freq import freq_resp_matrices, pole_frequency_range, sigma_max_of, ss_matrices
+from .norms import hinf_norm
+
+__all__ = ["HinfstructResult", "StartRecord", "hinfstruct", "lft_lower", "default_grid"]
+
+
+# --------------------------------------------------------------------------------------------
+# Closed loop
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Partition:
+    """Generalised plant split as ``[z; y] = [[P11, P12], [P21, P22]] [w; u]``."""
+
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+    D21: np.ndarray
+    D22: np.ndarray
+
+    @property
+    def nw(self) -> int:
+        return self.B1.shape[1]
+
+    @property
+    def nz(self) -> int:
+        return self.C1.shape[0]
+
+
+def _partition(P: control.StateSpace, nmeas: int, ncon: int) -> _Partition:
+    if not isinstance(P, control.StateSpace):
+        raise ValueError(f"plant must be a control.StateSpace, got {type(P).__name__}")
+    if P.dt not in (0, None):
+        raise ValueError("only continuous-time plants are supported")
+    if int(nmeas) != nmeas or int(ncon) != ncon or nmeas < 1 or ncon < 1:
+        raise ValueError(f"nmeas and ncon must be positive integers, got {nmeas}, {ncon}")
+    if nmeas >= P.noutputs or ncon >= P.ninputs:
+        raise ValueError(
+            f"plant has {P.noutputs} outputs and {P.ninputs} inputs: nmeas={nmeas} and "
+            f"ncon={ncon} must leave at least one performance output and one disturbance input"
+        )
+    A, B, C, D = ss_matrices(P)
+    if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
+        raise ValueError("plant matrices contain non-finite entries")
+    nw, nz = P.ninputs - ncon, P.noutputs - nmeas
+    return _Partition(
+        A, B[:, :nw], B[:, nw:], C[:nz], C[nz:], D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
+    )
+
+
+def _static_lft_gain(pt: _Partition, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``L = (I - K D22)^-1 K`` and the two inverses used in gradients; error if ill-posed."""
+    ncon, nmeas = K.shape
+    M = np.eye(ncon) - K @ pt.D22
+    N = np.eye(nmeas) - pt.D22 @ K
+    if np.linalg.cond(M) > 1e12:
+        raise ValueError("ill-posed feedback loop: I - D22 K is (numerically) singular")
+    Mi = np.linalg.inv(M)
+    Ni = np.linalg.inv(N)
+    return Mi @ K, Mi, Ni
+
+
+def _closed_loop_matrices(pt: _Partition, K: np.ndarray):
+    L, Mi, Ni = _static_lft_gain(pt, K)
+    Acl = pt.A + pt.B2 @ L @ pt.C2
+    Bcl = pt.B1 + pt.B2 @ L @ pt.D21
+    Ccl = pt.C1 + pt.D12 @ L @ pt.C2
+    Dcl = pt.D11 + pt.D12 @ L @ pt.D21
+    return Acl, Bcl, Ccl, Dcl, Mi, Ni
+
+
+def lft_lower(P: control.StateSpace, K: np.ndarray, nmeas: int, ncon: int) -> control.StateSpace:
+    """Closed loop ``Fl(P, K)`` for a static gain ``u = K y``.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Generalised plant; the last ``nmeas`` outputs are measurements ``y`` and the last
+        ``ncon`` inputs are controls ``u``.
+    K : array_like
+        Static gain, shape ``(ncon, nmeas)``.
+    nmeas, ncon : int
+        Number of measurements and controls.
+
+    Returns
+    -------
+    control.StateSpace
+        Closed loop from the remaining inputs to the remaining outputs. A nonzero ``D22`` is
+        handled through ``(I - K D22)^-1``.
+
+    Raises
+    ------
+    ValueError
+        On inconsistent dimensions or an ill-posed loop (``I - K D22`` singular).
+    """
+    pt = _partition(P, nmeas, ncon)
+    K = np.atleast_2d(np.asarray(K, dtype=float))
+    if K.shape != (ncon, nmeas):
+        raise ValueError(f"K must have shape ({ncon}, {nmeas}), got {K.shape}")
+    Acl, Bcl, Ccl, Dcl, _, _ = _closed_loop_matrices(pt, K)
+    return control.ss(Acl, Bcl, Ccl, Dcl)
+
+
+def default_grid(plants: Sequence[control.StateSpace], n: int = 120) -> np.ndarray:
+    """Log-spaced grid from ``1e-2 min|pole|`` to ``1e2 max|pole|`` over all plants (rad/s).
+
+    Zero poles are ignored; lightly damped pole frequencies are added to the grid.
+    """
+    poles = np.concatenate([np.linalg.eigvals(ss_matrices(p)[0]) if p.nstates else [] for p in plants])
+    lo, hi = pole_frequency_range(poles, default=(1.0, 1.0))
+    grid = np.logspace(np.log10(lo) - 2, np.log10(hi) + 2, n)
+    light = poles[(np.abs(poles) > 1e-10) & (np.abs(poles.real) < 0.2 * np.abs(poles))]
+    return np.unique(np.concatenate([grid, np.abs(light.imag[light.imag > 0])]))
+
+
+# --------------------------------------------------------------------------------------------
+# Tunable structure
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Structure:
+    """Map between the free scaled variables ``x`` and the gain matrix ``K``."""
+
+    shape: tuple[int, int]
+    free: np.ndarray  # flat indices of the free entries (row-major)
+    K_base: np.ndarray  # fixed values, zeros at the free entries
+    scale: np.ndarray  # per free entry
+    lb: np.ndarray  # bounds on K (free entries)
+    ub: np.ndarray
+
+    @property
+    def nx(self) -> int:
+        return self.free.size
+
+    def K(self, x: np.ndarray) -> np.ndarray:
+        K = self.K_base.copy().ravel()
+        K[self.free] = x * self.scale
+        return K.reshape(self.shape)
+
+    def x(self, K: np.ndarray) -> np.ndarray:
+        return np.asarray(K, dtype=float).ravel()[self.free] / self.scale
+
+    def grad_x(self, G: np.ndarray) -> np.ndarray:
+        """Gradient with respect to ``x`` from gradients wrt ``K``, ``G`` shaped ``(..., ncon, nmeas)``."""
+        Gf = G.reshape(G.shape[:-2] + (-1,))
+        return Gf[..., self.free] * self.scale
+
+
+def _structure(ncon: int, nmeas: int, K_fixed, K_bounds, K_scale) -> _Structure:
+    shape = (ncon, nmeas)
+
+    def _arr(a, name):
+        a = np.asarray(a, dtype=float)
+        try:
+            return np.broadcast_to(a, shape).astype(float)
+        except ValueError:
+            raise ValueError(f"{name} must be broadcastable to {shape}, got shape {a.shape}") from None
+
+    if K_fixed is None:
+        fixed_mask = np.zeros(shape, bool)
+        base = np.zeros(shape)
+    elif isinstance(K_fixed, tuple):
+        if len(K_fixed) != 2:
+            raise ValueError("K_fixed as a tuple must be (mask, values)")
+        fixed_mask = np.broadcast_to(np.asarray(K_fixed[0], bool), shape).copy()
+        base = np.where(fixed_mask, _arr(K_fixed[1], "K_fixed values"), 0.0)
+    else:
+        Kf = _arr(K_fixed, "K_fixed")
+        fixed_mask = ~np.isnan(Kf)
+        base = np.where(fixed_mask, Kf, 0.0)
+    if not np.all(np.isfinite(base)):
+        raise ValueError("fixed gain values must be finite")
+    free = np.flatnonzero(~fixed_mask.ravel())
+    if free.size == 0:
+        raise ValueError("K_fixed leaves no free gain to tune")
+    if K_bounds is None:
+        lb = np.full(shape, -np.inf)
+        ub = np.full(shape, np.inf)
+    else:
+        if len(K_bounds) != 2:
+            raise ValueError("K_bounds must be a pair (lower, upper)")
+        lb, ub = _arr(K_bounds[0], "K_bounds lower"), _arr(K_bounds[1], "K_bounds upper")
+        if np.any(np.isnan(lb)) or np.any(np.isnan(ub)):
+            raise ValueError("K_bounds must not contain NaN (use +-inf for no bound)")
+        if np.any(lb > ub):
+            raise ValueError("K_bounds: lower bound exceeds upper bound")
+    lb, ub = lb.ravel()[free], ub.ravel()[free]
+    if K_scale is None:
+        # typical magnitude: half-width of a finite box, else the magnitude of a finite bound, else 1
+        both = np.isfinite(lb) & np.isfinite(ub)
+        one = np.where(np.isfinite(lb), np.abs(lb), np.where(np.isfinite(ub), np.abs(ub), 0.0))
+        scale = np.where(both, 0.5 * (ub - lb), np.where(one > 0, one, 1.0))
+        scale = np.where(scale > 0, scale, 1.0)
+    else:
+        scale = _arr(K_scale, "K_scale").ravel()[free]
+        if np.any(~np.isfinite(scale)) or np.any(scale <= 0):
+            raise ValueError("K_scale must be positive and finite")
+    return _Structure(shape, free, base, scale, lb, ub)
+
+
+def _random_start(st: _Structure, rng: np.random.Generator) -> np.ndarray:
+    """Random ``x`` (scaled): uniform in finite boxes, ``N(0, 1)`` otherwise, folded into bounds."""
+    xl, xu = st.lb / st.scale, st.ub / st.scale
+    x = rng.standard_normal(st.nx)
+    u = rng.uniform(size=st.nx)
+    for k in range(st.nx):
+        if np.isfinite(xl[k]) and np.isfinite(xu[k]):
+            x[k] = xl[k] + u[k] * (xu[k] - xl[k])
+        elif np.isfinite(xl[k]):
+            x[k] = xl[k] + abs(x[k])
+        elif np.isfinite(xu[k]):
+            x[k] = xu[k] - abs(x[k])
+    return x
+
+
+# --------------------------------------------------------------------------------------------
+# Evaluation of sigma_max on the grid and of the spectral abscissa, with gradients
+# --------------------------------------------------------------------------------------------
+
+
+class _Evaluator:
+    """Gridded singular values and spectral abscissae of all closed loops, with gradients in x."""
+
+    def __init__(self, parts: list[_Partition], st: _Structure, omega: np.ndarray):
+        self.parts, self.st, self.omega = parts, st, np.asarray(omega, float)
+        self.resp = []
+        ncon, nmeas = st.shape
+        for pt in parts:
+            B = np.hstack([pt.B1, pt.B2])
+            C = np.vstack([pt.C1, pt.C2])
+            D = np.block([[pt.D11, pt.D12], [pt.D21, pt.D22]])
+            with np.errstate(all="raise"):
+                H = freq_resp_matrices(pt.A, B, C, D, self.omega)
+            nw, nz = pt.nw, pt.nz
+            self.resp.append((H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:]))
+        self._key = None
+
+    @property
+    def n_sigma(self) -> int:
+        return len(self.parts) * self.omega.size
+
+    def sigma(self, K: np.ndarray) -> np.ndarray:
+        """Shape ``(n_plants, n_omega)``; no gradient."""
+        out = []
+        for P11, P12, P21, P22 in self.resp:
+            N = np.eye(K.shape[1]) - P22 @ K
+            T = P11 + P12 @ K @ np.linalg.solve(N, P21)
+            out.append(sigma_max_of(T))
+        return np.array(out)
+
+    def _compute(self, x: np.ndarray) -> None:
+        key = x.tobytes()
+        if key == self._key:
+            return
+        st = self.st
+        K = st.K(x)
+        ncon, nmeas = st.shape
+        vals, jacs = [], []
+        for P11, P12, P21, P22 in self.resp:
+            Mi = np.linalg.inv(np.eye(ncon) - K @ P22)  # (nw, ncon, ncon)
+            Ty = np.linalg.solve(np.eye(nmeas) - P22 @ K, P21)  # (nw, nmeas, nw_in)
+            T = P11 + P12 @ K @ Ty
+            Tu = P12 @ Mi  # (n_omega, nz, ncon)
+            U, s, Vh = np.linalg.svd(T, full_matrices=False)
+            u1, v1 = U[:, :, 0], Vh[:, 0, :].conj()
+            a = np.einsum("wz,wzc->wc", u1.conj(), Tu)
+            b = np.einsum("wyn,wn->wy", Ty, v1)
+            G = np.real(a[:, :, None] * b[:, None, :])
+            vals.append(s[:, 0])
+            jacs.append(st.grad_x(G))
+        ab, gab = [], []
+        for pt in self.parts:
+            a_, g_ = _abscissa_grad(pt, K, st)
+            ab.append(a_)
+            gab.append(g_)
+        self._vals = np.concatenate(vals + [np.array(ab)])
+        self._jac = np.vstack(jacs + [np.array(gab)])
+        self._key = key
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        self._compute(np.asarray(x, float).ravel())
+        return self._vals
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        self._compute(np.asarray(x, float).ravel())
+        return self._jac
+
+
+def _eig_lr(A: np.ndarray):
+    lam, vl, vr = sla.eig(A, left=True, right=True)
+    return lam, vl, vr
+
+
+def _abscissa_grad(pt: _Partition, K: np.ndarray, st: _Structure) -> tuple[float, np.ndarray]:
+    """Spectral abscissa of ``A_cl`` and its gradient in ``x`` (rightmost eigenvalue, simple)."""
+    if pt.A.size == 0:
+        return -1.0, np.zeros(st.nx)
+    Acl, _, _, _, Mi, Ni = _closed_loop_matrices(pt, K)
+    lam, vl, vr = _eig_lr(Acl)
+    k = int(np.argmax(lam.real))
+    return float(lam[k].real), st.grad_x(_eig_real_grad(pt, Mi, Ni, vl[:, k], vr[:, k]))
+
+
+def _eig_real_grad(pt: _Partition, Mi, Ni, w, v) -> np.ndarray:
+    """``d Re(lambda) / dK`` for ``dA_cl = B2 Mi dK Ni C2`` (left/right eigenvectors ``w``, ``v``)."""
+    den = w.conj() @ v
+    r = w.conj() @ pt.B2 @ Mi
+    c = Ni @ pt.C2 @ v / den
+    return np.real(np.outer(r, c))
+
+
+def _smoothed_abscissa(parts, st: _Structure, x: np.ndarray, t: float):
+    """``(1/t) log sum exp(t Re lambda)`` over all closed-loop eigenvalues of all plants.
+
+    It is an upper bound on the worst spectral abscissa, smooth where the eigenvalues are simple.
+    Returns (value, gradient in x, exact worst abscissa).
+    """
+    K = st.K(x)
+    re_all, grads = [], []
+    for pt in parts:
+        Acl, _, _, _, Mi, Ni = _closed_loop_matrices(pt, K)
+        lam, vl, vr = _eig_lr(Acl)
+        for k in range(lam.size):
+            re_all.append(lam[k].real)
+            grads.append(_eig_real_grad(pt, Mi, Ni, vl[:, k], vr[:, k]))
+    re_all = np.array(re_all)
+    m = re_all.max()
+    wts = np.exp(t * (re_all - m))
+    f = m + np.log(wts.sum()) / t
+    wts /= wts.sum()
+    G = np.tensordot(wts, np.array(grads), axes=1)
+    return float(f), st.grad_x(G), float(m)
+
+
+def _worst_abscissa(parts, K) -> float:
+    out = -np.inf
+    for pt in parts:
+        if pt.A.size:
+            Acl = _closed_loop_matrices(pt, K)[0]
+            out = max(out, float(np.max(np.linalg.eigvals(Acl).real)))
+    return out
+
+
+class _Stabilised(Exception):
+    def __init__(self, x):
+        super().__init__()
+        self.x = x
+
+
+def _stabilise(parts, st: _Structure, x0: np.ndarray, eps: float, rng, retries: int):
+    """Drive the worst closed-loop spectral abscissa below ``-eps`` from ``x0``.
+
+    Attempts: smoothed abscissa (L-BFGS-B) from ``x0``; exact abscissa (BFGS handles the
+    nonsmooth max well in practice); then smoothed from random perturbations of growing size.
+    Returns ``(x or None, attempts used)``.
+    """
+    target = -2.0 * eps
+    bounds = list(zip(np.where(np.isfinite(st.lb), st.lb / st.scale, None),
+                      np.where(np.isfinite(st.ub), st.ub / st.scale, None)))
+    for attempt in range(retries):
+        if attempt < 2:
+            xs = x0.copy()
+        else:
+            xs = x0 + (attempt - 1) * rng.standard_normal(st.nx)
+            xs = np.clip(xs, st.lb / st.scale, st.ub / st.scale)
+        try:
+            a0 = _worst_abscissa(parts, st.K(xs))
+        except ValueError:  # ill-posed at this point
+            continue
+        if a0 < target:
+            return xs, attempt + 1
+        t = 0.0 if attempt == 1 else 5.0 / max(abs(a0), 1e-3)
+
+        def fun(x):
+            try:
+                if t == 0.0:
+                    K = st.K(x)
+                    f = -np.inf
+                    g = np.zeros(st.nx)
+                    for pt in parts:
+                        a_, g_ = _abscissa_grad(pt, K, st)
+                        if a_ > f:
+                            f, g = a_, g_
+                    m = f
+                else:
+                    f, g, m = _smoothed_abscissa(parts, st, x, t)
+            except (ValueError, np.linalg.LinAlgError):
+                return 1e6, np.zeros(st.nx)
+            if m < target:
+                raise _Stabilised(x.copy())
+            return f, g
+
+        try:
+            minimize(fun, xs, jac=True, method="L-BFGS-B", bounds=bounds,
+                     options={"maxiter": 300, "ftol": 1e-14, "gtol": 1e-12})
+        except _Stabilised as exc:
+            return exc.x, attempt + 1
+    return None, retries
+
+
+# --------------------------------------------------------------------------------------------
+# CasADi callbacks
+# --------------------------------------------------------------------------------------------
+
+
+class _JacCallback(ca.Callback):
+    def __init__(self, name, ev: _Evaluator, nx: int, nout: int, opts=None):
+        ca.Callback.__init__(self)
+        self.ev, self.nx, self.nout = ev, nx, nout
+        self.construct(name, opts or {})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.nx, 1) if i == 0 else ca.Sparsity.dense(self.nout, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.nout, self.nx)
+
+    def eval(self, arg):
+        return [ca.DM(self.ev.jacobian(np.array(arg[0]).ravel()))]
+
+
+class _ConstraintCallback(ca.Callback):
+    """``x -> [sigma_max on the grid for each plant; spectral abscissa of each plant]``."""
+
+    def __init__(self, name, ev: _Evaluator, nx: int, opts=None):
+        ca.Callback.__init__(self)
+        self.ev, self.nx = ev, nx
+        self.nout = ev.n_sigma + len(ev.parts)
+        self._jac = None
+        self.construct(name, opts or {})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.nx, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.nout, 1)
+
+    def eval(self, arg):
+        return [ca.DM(self.ev.values(np.array(arg[0]).ravel()))]
+
+    def has_jacobian(self, *args):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _JacCallback(name, self.ev, self.nx, self.nout, opts)
+        return self._jac
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StartRecord:
+    """One random start of :func:`hinfstruct`.
+
+    ``gamma`` is the exact norm of this start's final closed loop (``inf`` if it failed);
+    ``gamma_grid`` its gridded lower bound; ``iterations`` the total IPOPT iterations over the
+    certification re-solves; ``stab_attempts`` the stabilising-phase attempts (0 if the random
+    start was already stable); ``K_stab`` the gain after the stabilising phase (``K0`` if none was
+    needed); ``status`` the last IPOPT status or the failure reason.
+    """
+
+    index: int
+    K0: np.ndarray
+    K_stab: np.ndarray
+    K: np.ndarray
+    gamma: float
+    gamma_grid: float
+    iterations: int
+    time: float
+    status: str
+    stab_attempts: int
+    refinements: int
+    certified: bool
+
+
+@dataclass(frozen=True)
+class HinfstructResult:
+    """Result of :func:`hinfstruct`.
+
+    Attributes
+    ----------
+    K : ndarray
+        Best gain found, shape ``(ncon, nmeas)``.
+    gamma : float
+        *Exact* H-infinity norm of ``Fl(P, K)`` (worst over the plants), from
+        :func:`synthesis.norms.hinf_norm`; ``inf`` if no stabilising gain was found.
+    gamma_grid : float
+        Largest singular value over the final grid ``omega`` (worst plant): a *lower bound*.
+    omega_peak : float
+        Frequency of the exact peak (rad/s) on the worst plant.
+    success : bool
+        True if the closed loops are stable and ``gamma_grid`` is within ``tol`` of ``gamma``.
+    message : str
+        Human-readable summary.
+    starts : list of StartRecord
+        Per-start records.
+    omega : ndarray
+        Final frequency grid (initial grid plus certification frequencies).
+    """
+
+    K: np.ndarray
+    gamma: float
+    gamma_grid: float
+    omega_peak: float
+    success: bool
+    message: str
+    starts: list = field(default_factory=list)
+    omega: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def to_pandas(self):
+        """Per-start statistics as a ``pandas.DataFrame`` (one row per start)."""
+        import pandas as pd
+
+        rows = []
+        for r in self.starts:
+            rows.append({
+                "start": r.index, "gamma": r.gamma, "gamma_grid": r.gamma_grid,
+                "iterations": r.iterations, "time": r.time, "status": r.status,
+                "stab_attempts": r.stab_attempts, "refinements": r.refinements,
+                "certified": r.certified, "K0": r.K0.ravel().tolist(),
+                "K_stab": r.K_stab.ravel().tolist(), "K": r.K.ravel().tolist(),
+            })
+        return pd.DataFrame(rows).set_index("start")
+
+
+# --------------------------------------------------------------------------------------------
+# Solver
+# --------------------------------------------------------------------------------------------
+
+
+def _exact_worst(plants, K, nmeas, ncon) -> tuple[float, float, list[float]]:
+    """Exact worst-plant norm, its peak frequency and the peak frequency of every plant."""
+    worst, wpk, peaks = -np.inf, np.nan, []
+    for P in plants:
+        r = hinf_norm(lft_lower(P, K, nmeas, ncon))
+        peaks.append(r.omega_peak)
+        if r.gamma > worst:
+            worst, wpk = r.gamma, r.omega_peak
+    return float(worst), float(wpk), peaks
+
+
+def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter):
+    nx = st.nx
+    cb = _ConstraintCallback("hinf_cons", ev, nx)
+    sig0 = ev.values(x0)[: ev.n_sigma]
+    g_scale = max(float(np.max(sig0)), 1e-12)
+    X = ca.MX.sym("x", nx)
+    G = ca.MX.sym("g")
+    c = cb(X)
+    cons = ca.vertcat(c[: ev.n_sigma] / g_scale - G, c[ev.n_sigma:])
+    opts = {
+        "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+        "ipopt.hessian_approximation": "limited-memory",
+        "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
+        "ipopt.acceptable_iter": 10, "ipopt.mu_strategy": "adaptive",
+    }
+    opts.update({f"ipopt.{k}": v for k, v in (ipopt_opts or {}).items()})
+    solver = ca.nlpsol("hinfstruct", "ipopt", {"x": ca.vertcat(X, G), "f": G, "g": cons}, opts)
+    xl = np.where(np.isfinite(st.lb), st.lb / st.scale, -np.inf)
+    xu = np.where(np.isfinite(st.ub), st.ub / st.scale, np.inf)
+    lbx = np.concatenate([xl, [0.0]])
+    ubx = np.concatenate([xu, [np.inf]])
+    ubg = np.concatenate([np.zeros(ev.n_sigma), np.full(len(ev.parts), -eps)])
+    v0 = np.concatenate([x0, [float(np.max(sig0)) / g_scale * (1 + 1e-6)]])
+    try:
+        sol = solver(x0=v0, lbx=lbx, ubx=ubx, lbg=-np.inf, ubg=ubg)
+    except RuntimeError as exc:  # e.g. a singular loop met inside the callback
+        return x0, 0, f"nlp error: {exc}"[:200]
+    stats = solver.stats()
+    # IPOPT relaxes bounds by ~1e-8 (bound_relax_factor): clip so that bounds hold exactly
+    x = np.clip(np.array(sol["x"]).ravel()[:nx], xl, xu)
+    return x, int(stats.get("iter_count", 0)), str(stats.get("return_status", "?"))
+
+
+def hinfstruct(
+    P: control.StateSpace | Sequence[control.StateSpace],
+    nmeas: int,
+    ncon: int,
+    starts: int = 5,
+    seed: int | np.random.Generator = 0,
+    omega: np.ndarray | None = None,
+    K_fixed=None,
+    K_bounds=None,
+    K_scale=None,
+    tol: float = 1e-3,
+    max_refine: int = 10,
+    stability_margin: float = 1e-6,
+    stab_retries: int = 6,
+    max_iter: int = 500,
+    ipopt_options: dict | None = None,
+) -> HinfstructResult:
+    """Structured H-infinity synthesis of a static gain ``u = K y``.
+
+    Parameters
+    ----------
+    P : control.StateSpace or sequence of control.StateSpace
+        Generalised plant(s). The last ``nmeas`` outputs are measurements and the last ``ncon``
+        inputs are controls. With several plants the worst norm over the list is minimised
+        (multi-model design); all plants must have the same dimensions.
+    nmeas, ncon : int
+        Number of measurements and controls; ``K`` has shape ``(ncon, nmeas)``.
+    starts : int
+        Number of random starts.
+    seed : int or numpy.random.Generator
+        Seed of the random starts (reproducible).
+    omega : array_like, optional
+        Initial frequency grid (rad/s). Default :func:`default_grid` (about 120 points between
+        ``1e-2 min|pole|`` and ``1e2 max|pole|``). Certification frequencies are appended.
+    K_fixed : array_like or (mask, values), optional
+        Fixed entries. Either an array shaped ``(ncon, nmeas)`` with ``NaN`` at the free entries
+        and the fixed values elsewhere, or a tuple ``(mask, values)`` with ``mask`` True at the
+        fixed entries.
+    K_bounds : (lower, upper), optional
+        Elementwise bounds on ``K`` (broadcastable to ``(ncon, nmeas)``, ``+-inf`` allowed).
+        Ignored for fixed entries.
+    K_scale : array_like, optional
+        Typical magnitude of each gain; the optimisation runs on ``K / K_scale``. Default: half
+        the width of a finite box, else the magnitude of a finite bound, else 1.
+    tol : float
+        Relative tolerance between the gridded and the exact norm for certification.
+    max_refine : int
+        Maximum number of grid refinements (re-solves) per start.
+    stability_margin : float
+        ``eps`` of the constraint ``spectral abscissa(A_cl) <= -eps``.
+    stab_retries : int
+        Attempts of the stabilising phase per start.
+    max_iter : int
+        IPOPT iteration limit per solve.
+    ipopt_options : dict, optional
+        Extra IPOPT options (without the ``ipopt.`` prefix).
+
+    Returns
+    -------
+    HinfstructResult
+        ``gamma`` is the exact norm of the returned closed loop (worst plant); ``gamma_grid`` is a
+        lower bound over the final grid. The gain is a local optimum (best of the starts).
+
+    Raises
+    ------
+    ValueError
+        On inconsistent dimensions, non-finite plant data or invalid structure/bounds.
+    """
+    plants = [P] if isinstance(P, control.StateSpace) else list(P)
+    if not plants:
+        raise ValueError("no plant given")
+    parts = [_partition(p, nmeas, ncon) for p in plants]
+    dims = {(p.ninputs, p.noutputs) for p in plants}
+    if len(dims) != 1:
+        raise ValueError(f"all plants must have the same input/output dimensions, got {dims}")
+    if int(starts) < 1:
+        raise ValueError("starts must be >= 1")
+    st = _structure(ncon, nmeas, K_fixed, K_bounds, K_scale)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    grid = default_grid(plants) if omega is None else np.asarray(omega, float).ravel()
+    if grid.size == 0 or np.any(~np.isfinite(grid)) or np.any(grid <= 0):
+        raise ValueError("omega must be a non-empty array of positive finite frequencies")
+    grid = np.unique(grid)
+    eps = float(stability_margin)
+
+    try:
+        ev = _Evaluator(parts, st, grid)
+    except (FloatingPointError, np.linalg.LinAlgError):
+        raise ValueError("open-loop plant response is singular on the grid (pole on the grid?)") from None
+
+    records: list[StartRecord] = []
+    n_stab_fail = 0
+    for i in range(int(starts)):
+        t0 = time.perf_counter()
+        x0 = _random_start(st, rng)
+        K0 = st.K(x0)
+        try:
+            a0 = _worst_abscissa(parts, K0)
+        except ValueError:
+            a0 = np.inf
+        stab_attempts = 0
+        if not a0 < -2 * eps:
+            xs, stab_attempts = _stabilise(parts, st, x0, eps, rng, stab_retries)
+            if xs is None:
+                n_stab_fail += 1
+                records.append(StartRecord(i, K0, K0, K0, np.inf, np.inf, 0, time.perf_counter() - t0,
+                                           "stabilisation failed", stab_attempts, 0, False))
+                continue
+        else:
+            xs = x0
+        x, iters, refinements, status, certified = xs, 0, 0, "", False
+        gamma_ex, gamma_gr = np.inf, np.inf
+        while True:
+            x_new, it, status = _solve_nlp(ev, st, x, eps, ipopt_options, max_iter)
+            iters += it
+            K = st.K(x_new)
+            try:
+                stable = _worst_abscissa(parts, K) < 0
+            except ValueError:
+                stable = False
+            if not stable:
+                # keep the last stable iterate (the starting point of this solve is stable)
+                status = f"{status}; unstable result discarded"
+                K = st.K(x)
+                x_new = x
+            x = x_new
+            gamma_ex, w_pk, peaks = _exact_worst(plants, K, nmeas, ncon)
+            gamma_gr = float(np.max(ev.sigma(K)))
+            certified = gamma_gr >= gamma_ex * (1.0 - tol)
+            if certified or refinements >= max_refine or not stable:
+                break
+            # add the exact peak of every plant not resolved by the grid, then re-solve
+            new_w = np.array([w for w in peaks if np.isfinite(w) and w > 0])
+            new_w = np.setdiff1d(new_w, grid)
+            if new_w.size == 0:
+                break
+            grid = np.unique(np.concatenate([grid, new_w]))
+            ev = _Evaluator(parts, st, grid)
+            refinements += 1
+        records.append(StartRecord(i, K0, st.K(xs), K, gamma_ex, gamma_gr, iters, time.perf_counter() - t0,
+                                   status, stab_attempts, refinements, bool(certified)))
+
+    good = [r for r in records if np.isfinite(r.gamma)]
+    if not good:
+        K_last = records[-1].K
+        return HinfstructResult(K_last, np.inf, np.inf, np.nan, False,
+                                f"no stabilising gain found from {starts} starts "
+                                f"({n_stab_fail} stabilisation failures)", records, grid)
+    best = min(good, key=lambda r: r.gamma)
+    # Re-evaluate the best gain on the final grid and exactly (the grid may have grown after it).
+    gamma_ex, w_pk, _ = _exact_worst(plants, best.K, nmeas, ncon)
+    gamma_gr = float(np.max(_Evaluator(parts, st, grid).sigma(best.K)))
+    certified = gamma_gr >= gamma_ex * (1.0 - tol)
+    msg = (f"best of {starts} starts: gamma = {gamma_ex:.6g} (exact), grid bound {gamma_gr:.6g}; "
+           f"{len(good)} starts converged to a stable loop, {n_stab_fail} stabilisation failures")
+    if not certified:
+        msg += f"; grid not certified to tol={tol:g}"
+    return HinfstructResult(best.K.copy(), gamma_ex, gamma_gr, w_pk, bool(certified), msg, records, grid)

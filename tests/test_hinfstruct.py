@@ -1,0 +1,256 @@
+"""Tests of :mod:`synthesis.hinfstruct` (analytic optima, 1-D scans, full-order bound, structure)."""
+
+import numpy as np
+import pytest
+import control
+from scipy.optimize import minimize_scalar
+
+from synthesis.hinfstruct import HinfstructResult, hinfstruct, lft_lower
+from synthesis.norms import hinf_norm
+
+
+# ---------------------------------------------------------------------------------------------
+# plants
+# ---------------------------------------------------------------------------------------------
+
+
+def scalar_stable_plant(a: float = -1.0, r: float = 0.5) -> control.StateSpace:
+    """x' = a x + w + u, z = [x; r u], y = x.
+
+    With u = k y the closed loop is [1; r k]/(s + c), c = -(a + k) > 0, whose gain is maximal at
+    w = 0: ||T||_inf = sqrt(1 + r^2 k^2) / (-(a + k)). For a = -1 the derivative vanishes at
+    k* = -1/r^2, giving gamma* = r / sqrt(1 + r^2) (and gamma -> r as k -> -inf, so k* is the
+    global minimiser).
+    """
+    return control.ss([[a]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, r], [0.0, 0.0]])
+
+
+def scalar_unstable_plant() -> control.StateSpace:
+    """x' = x + w1 + u, z = [x; u], y = x + w2 (open-loop pole at +1, stable iff k < -1)."""
+    A = [[1.0]]
+    B = [[1.0, 0.0, 1.0]]
+    C = [[1.0], [0.0], [1.0]]
+    D = [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]
+    return control.ss(A, B, C, D)
+
+
+def two_state_plant() -> control.StateSpace:
+    """Unstable 2-state plant, 2 noisy measurements, 1 control; D12, D21 full rank.
+
+    x' = A x + B1 w_d + B2 u, z = [x; u], y = x + 0.1 w_n.
+    """
+    A = np.array([[0.0, 1.0], [2.0, -0.5]])
+    B1 = np.array([[0.0, 0.0], [1.0, 0.0]])
+    B2 = np.array([[0.0], [1.0]])
+    C1 = np.vstack([np.eye(2), np.zeros((1, 2))])
+    D12 = np.array([[0.0], [0.0], [1.0]])
+    C2 = np.eye(2)
+    D21 = 0.1 * np.eye(2)
+    B = np.hstack([B1, np.zeros((2, 2)), B2])
+    C = np.vstack([C1, C2])
+    D = np.block([[np.zeros((3, 4)), D12], [np.hstack([np.zeros((2, 2)), D21]), np.zeros((2, 1))]])
+    return control.ss(A, B, C, D)
+
+
+def scan_optimum(P, lo, hi, n=400):
+    """1-D optimum of the exact norm over k in (lo, hi): dense scan, then bounded Brent.
+
+    Used as an independent oracle; the exact norm is from hinf_norm (certified to 2e-6).
+    """
+    def f(k):
+        cl = lft_lower(P, np.array([[k]]), 1, 1)
+        if np.max(np.linalg.eigvals(cl.A).real) >= 0:
+            return np.inf
+        return hinf_norm(cl).gamma
+
+    ks = np.linspace(lo, hi, n)
+    fs = np.array([f(k) for k in ks])
+    i = int(np.argmin(fs))
+    res = minimize_scalar(f, bounds=(ks[max(i - 1, 0)], ks[min(i + 1, n - 1)]), method="bounded",
+                          options={"xatol": 1e-10})
+    return float(res.x), float(res.fun)
+
+
+# ---------------------------------------------------------------------------------------------
+# lft_lower
+# ---------------------------------------------------------------------------------------------
+
+
+def test_lft_lower_matches_frequency_domain_formula_with_d22():
+    rng = np.random.default_rng(3)
+    n, nw, nu, nz, ny = 3, 2, 2, 2, 3
+    P = control.ss(rng.standard_normal((n, n)) - 3 * np.eye(n), rng.standard_normal((n, nw + nu)),
+                   rng.standard_normal((nz + ny, n)), rng.standard_normal((nz + ny, nw + nu)))
+    K = 0.2 * rng.standard_normal((nu, ny))
+    cl = lft_lower(P, K, ny, nu)
+    for w in (0.1, 1.0, 10.0):
+        H = np.asarray(P(1j * w))
+        P11, P12, P21, P22 = H[:nz, :nw], H[:nz, nw:], H[nz:, :nw], H[nz:, nw:]
+        T = P11 + P12 @ K @ np.linalg.solve(np.eye(ny) - P22 @ K, P21)
+        np.testing.assert_allclose(np.asarray(cl(1j * w)), T, rtol=1e-10, atol=1e-12)
+
+
+def test_lft_lower_ill_posed():
+    # D22 = 1 and K = 1: I - K D22 = 0
+    P = control.ss([[-1.0]], [[1.0, 1.0]], [[1.0], [1.0]], [[0.0, 0.0], [0.0, 1.0]])
+    with pytest.raises(ValueError, match="ill-posed"):
+        lft_lower(P, np.array([[1.0]]), 1, 1)
+    with pytest.raises(ValueError, match="shape"):
+        lft_lower(P, np.ones((2, 2)), 1, 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# optima
+# ---------------------------------------------------------------------------------------------
+
+
+def test_scalar_analytic_optimum():
+    r_w = 0.5
+    res = hinfstruct(scalar_stable_plant(-1.0, r_w), 1, 1, starts=3, seed=1)
+    k_star, g_star = -1.0 / r_w**2, r_w / np.sqrt(1 + r_w**2)
+    assert isinstance(res, HinfstructResult) and res.success
+    # gamma is exact for the returned K, so it cannot be below the analytic optimum (up to the
+    # 2e-6 certification of hinf_norm); IPOPT converges to 1e-8 on the grid and the grid error at
+    # the lowest frequency (1e-2 rad/s, pole at 5 rad/s) is (1e-2/5)^2/2 = 2e-6: 1e-5 bound.
+    assert res.gamma >= g_star * (1 - 2e-6)
+    assert res.gamma == pytest.approx(g_star, rel=1e-5)
+    # the optimum is quadratic in k, so k is only determined to ~sqrt(1e-5): 1e-2 relative
+    assert res.K[0, 0] == pytest.approx(k_star, rel=1e-2)
+    assert res.gamma_grid <= res.gamma * (1 + 1e-12)
+
+
+def test_unstable_scalar_needs_stabilisation_and_matches_scan():
+    P = scalar_unstable_plant()
+    res = hinfstruct(P, 1, 1, starts=4, seed=0)
+    assert res.success
+    # random N(0, 1) starts are unstable unless k < -1: the stabilising phase must have run
+    assert any(r.stab_attempts > 0 for r in res.starts)
+    k_scan, g_scan = scan_optimum(P, -20.0, -1.001)
+    # the scan oracle is a local 1-D optimum of the exact norm: agreement to 1e-4 (grid
+    # certification tol is 1e-3 relative; the value at the optimum is flat, so it is much better)
+    assert res.gamma == pytest.approx(g_scan, rel=1e-4)
+    assert res.K[0, 0] == pytest.approx(k_scan, rel=1e-2)
+    # full-order H-infinity gamma is a lower bound for any static gain
+    g_full = control.hinfsyn(P, 1, 1)[2]
+    assert res.gamma >= g_full * (1 - 1e-6)
+
+
+def test_structured_never_below_full_order_and_gamma_is_exact():
+    P = two_state_plant()
+    res = hinfstruct(P, 2, 1, starts=3, seed=0)
+    assert res.success
+    g_full = control.hinfsyn(P, 2, 1)[2]
+    # hinfsyn's gamma is from a bisection (tolerance ~1e-3 relative in SB10AD); static is a subset
+    assert res.gamma >= g_full * (1 - 1e-3)
+    cl = lft_lower(P, res.K, 2, 1)
+    assert np.max(np.linalg.eigvals(cl.A).real) < 0
+    assert res.gamma == pytest.approx(hinf_norm(cl).gamma, rel=1e-12)
+    assert res.gamma == pytest.approx(control.linfnorm(cl, tol=1e-10)[0], rel=1e-5)
+    # gridded value is a lower bound, within tol of the exact value
+    assert res.gamma * (1 - 1e-3) <= res.gamma_grid <= res.gamma * (1 + 1e-12)
+    df = res.to_pandas()
+    assert len(df) == 3 and {"gamma", "iterations", "time", "status"} <= set(df.columns)
+
+
+# ---------------------------------------------------------------------------------------------
+# structure: fixed entries, bounds, multi-model
+# ---------------------------------------------------------------------------------------------
+
+
+def test_fixed_entries_nan_and_mask_forms():
+    P = two_state_plant()
+    K_fixed = np.array([[np.nan, -3.0]])
+    res = hinfstruct(P, 2, 1, starts=2, seed=0, K_fixed=K_fixed)
+    assert res.K[0, 1] == -3.0
+    res2 = hinfstruct(P, 2, 1, starts=2, seed=0, K_fixed=(np.array([[False, True]]), np.array([[0.0, -3.0]])))
+    assert res2.K[0, 1] == -3.0
+    # same problem, same seed: same answer (the NLP is deterministic)
+    assert res2.gamma == pytest.approx(res.gamma, rel=1e-9)
+    # 1-D oracle on the remaining gain
+    def f(k):
+        cl = lft_lower(P, np.array([[k, -3.0]]), 2, 1)
+        return np.inf if np.max(np.linalg.eigvals(cl.A).real) >= 0 else hinf_norm(cl).gamma
+    ks = np.linspace(-40, 0, 81)
+    i = int(np.argmin([f(k) for k in ks]))
+    g_scan = minimize_scalar(f, bounds=(ks[max(i - 1, 0)], ks[min(i + 1, 80)]), method="bounded",
+                             options={"xatol": 1e-10}).fun  # dense scan + Brent on the exact norm
+    # hinfstruct optimises on the grid and stops refining once the gridded value is within
+    # tol = 1e-3 of the exact one, so it may be suboptimal by up to ~tol relative
+    assert res.gamma <= g_scan * (1 + 1e-3)
+    assert res.gamma >= g_scan * (1 - 1e-3)
+
+
+def test_bounds_respected_and_active():
+    r_w = 0.5
+    P = scalar_stable_plant(-1.0, r_w)
+    # unconstrained optimum k* = -4 lies outside [-2, 0.5]: f is decreasing on (-4, 1), so the
+    # constrained optimum is the lower bound k = -2, gamma = sqrt(1 + r^2 4) / 3
+    res = hinfstruct(P, 1, 1, starts=3, seed=2, K_bounds=(-2.0, 0.5))
+    assert -2.0 - 1e-12 <= res.K[0, 0] <= 0.5
+    assert res.K[0, 0] == pytest.approx(-2.0, abs=1e-6)
+    assert res.gamma == pytest.approx(np.sqrt(1 + r_w**2 * 4) / 3, rel=1e-5)
+    for rec in res.starts:
+        assert -2.0 - 1e-12 <= rec.K0[0, 0] <= 0.5 + 1e-12
+
+
+def test_multi_model_returns_worst_case():
+    plants = [scalar_stable_plant(-1.0, 0.5), scalar_stable_plant(-3.0, 0.5)]
+    res = hinfstruct(plants, 1, 1, starts=3, seed=0)
+    assert res.success
+    exact = [hinf_norm(lft_lower(p, res.K, 1, 1)).gamma for p in plants]
+    assert res.gamma == pytest.approx(max(exact), rel=1e-12)
+    # min-max is at least each single-plant optimum (r / sqrt(1 + r^2) is the a = -1 optimum)
+    assert res.gamma >= 0.5 / np.sqrt(1.25) * (1 - 2e-6)
+    # oracle: 1-D scan of the worst case
+    def worst(k):
+        return max(hinf_norm(lft_lower(p, np.array([[k]]), 1, 1)).gamma for p in plants)
+    r = minimize_scalar(worst, bounds=(-20.0, 0.5), method="bounded", options={"xatol": 1e-10})
+    assert res.gamma == pytest.approx(r.fun, rel=1e-4)
+
+
+def test_scaling_of_tiny_gains():
+    # same analytic problem with the control input scaled by 1e-3: k* = -4e3 (x = k / K_scale)
+    r_w = 0.5
+    P0 = scalar_stable_plant(-1.0, r_w)
+    P = control.ss(P0.A, np.asarray(P0.B) @ np.diag([1.0, 1e-3]), P0.C, np.asarray(P0.D) @ np.diag([1.0, 1e-3]))
+    res = hinfstruct(P, 1, 1, starts=2, seed=0, K_scale=1e3)
+    assert res.gamma == pytest.approx(r_w / np.sqrt(1 + r_w**2), rel=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input
+# ---------------------------------------------------------------------------------------------
+
+
+def test_bad_dimensions_and_data():
+    P = scalar_stable_plant()
+    with pytest.raises(ValueError, match="nmeas"):
+        hinfstruct(P, 3, 1)
+    with pytest.raises(ValueError, match="ncon"):
+        hinfstruct(P, 1, 2)
+    with pytest.raises(ValueError, match="positive integers"):
+        hinfstruct(P, 0, 1)
+    bad = control.ss([[np.nan]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="non-finite"):
+        hinfstruct(bad, 1, 1)
+    with pytest.raises(ValueError, match="broadcastable"):
+        hinfstruct(P, 1, 1, K_fixed=np.full((2, 2), np.nan))
+    with pytest.raises(ValueError, match="lower bound exceeds"):
+        hinfstruct(P, 1, 1, K_bounds=(1.0, -1.0))
+    with pytest.raises(ValueError, match="no free gain"):
+        hinfstruct(P, 1, 1, K_fixed=[[1.0]])
+    with pytest.raises(ValueError, match="same input/output"):
+        hinfstruct([P, two_state_plant()], 1, 1)
+
+
+def test_no_stabilising_gain_gives_failure():
+    # unstable mode x1' = x1 + w is not reachable from u: no gain stabilises
+    A = np.diag([1.0, -1.0])
+    B = np.array([[1.0, 0.0], [0.0, 1.0]])
+    C = np.array([[1.0, 0.0], [0.0, 1.0]])
+    D = np.zeros((2, 2))
+    res = hinfstruct(control.ss(A, B, C, D), 1, 1, starts=2, seed=0, stab_retries=3)
+    assert not res.success
+    assert res.gamma == np.inf
+    assert "no stabilising gain" in res.message
+    assert all(r.status == "stabilisation failed" for r in res.starts)
