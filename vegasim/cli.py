@@ -1,0 +1,160 @@
+"""The ``vega`` command line.
+
+Each subcommand is a ``cmd_<name>(args)`` function plus its parser block in
+:func:`build_parser`. Errors in user input (mission files, wind files, flags) are
+printed in one line, without a traceback, with exit status 2.
+Units at this edge: times in s, angles in degrees where stated in the output.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import sys
+
+import numpy as np
+
+__all__ = ["main", "build_parser"]
+
+RESULTS = pathlib.Path("results")
+
+
+def _parse_delta(items) -> dict[str, float]:
+    """``["rho=1", "dTc=-0.5"]`` -> ``{"rho": 1.0, "dTc": -0.5}``."""
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise ValueError(f"--delta expects flag=value, got '{it}'")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise ValueError(f"--delta {k}: '{v}' is not a number") from None
+    return out
+
+
+def cmd_mission(args) -> int:
+    import vegasim
+
+    m = vegasim.load_mission(args.mission)
+    print(m.summary())
+    n_src = len(m.sources) + sum(len(t.sources) for t in m.tables.values())
+    n_est = sum("estimate" in s for s in m.sources.values()) + sum(
+        "estimate" in s for t in m.tables.values() for s in t.sources.values())
+    print(f"  sources         {n_src} fields documented, {n_est} marked as estimates")
+    print("mission valid.")
+    return 0
+
+
+def cmd_trajectory(args) -> int:
+    import vegasim
+
+    m = vegasim.load_mission(args.mission)
+    tr = vegasim.nominal_trajectory(m)
+    ev = vegasim.ascent_events(tr)
+    print(f"nominal ascent of {m.name}")
+    print(f"  liftoff mass   {ev['liftoff_mass'] / 1e3:8.1f} t")
+    print(f"  Mach 1         {ev['t_mach1']:8.1f} s")
+    print(f"  max Q          {ev['max_q'] / 1e3:8.1f} kPa at {ev['t_maxq']:.1f} s, Mach {ev['mach_maxq']:.2f}, "
+          f"{ev['h_maxq'] / 1e3:.1f} km")
+    print(f"  burnout        {ev['t_burnout']:8.1f} s, Mach {ev['mach_burnout']:.2f}, {ev['h_burnout'] / 1e3:.1f} km, "
+          f"V {ev['v_burnout']:.0f} m/s, v_ng {ev['v_ng_burnout']:.0f} m/s")
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "trajectory.csv"
+    with open(path, "w") as fh:
+        fh.write(f"# nominal ascent of mission {m.name}; SI units (m, m/s, rad, Pa, kg, N); index t [s]\n")
+        tr.to_csv(fh, float_format="%.8g")
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_linearise(args) -> int:
+    import vegasim
+
+    m = vegasim.load_mission(args.mission)
+    delta = _parse_delta(args.delta)
+    G = vegasim.linearise(m, args.t, delta=delta, modes=args.modes)
+    op = vegasim.operating_point(m, args.t, delta=delta, modes=args.modes)
+    np.set_printoptions(precision=5, linewidth=160, suppress=False)
+    print(f"linear yaw-plane model of {m.name} at t = {args.t:g} s (Mach {op.mach:.2f}, Q {op.Q / 1e3:.1f} kPa)"
+          + (f", delta {delta}" if delta else ""))
+    print(f"  a6 = {op.a6:.4f} 1/s^2, k1 = {op.k1:.4f} 1/s^2, sqrt(a6) = {math.sqrt(max(op.a6, 0)):.4f} rad/s")
+    for name, M, rows, cols in (("A", G.A, G.state_labels, G.state_labels), ("B", G.B, G.state_labels, G.input_labels),
+                                ("C", G.C, G.output_labels, G.state_labels), ("D", G.D, G.output_labels, G.input_labels)):
+        print(f"{name}  (rows: {', '.join(rows)}; columns: {', '.join(cols)})")
+        print(np.asarray(M))
+    poles = np.linalg.eigvals(G.A)
+    print("poles:", ", ".join(f"{p.real:.4f}{p.imag:+.4f}j" for p in sorted(poles, key=lambda p: (p.real, p.imag))))
+    if args.out:
+        out = pathlib.Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / f"linear_t{args.t:g}.npz"
+        np.savez(path, A=G.A, B=G.B, C=G.C, D=G.D, states=G.state_labels, inputs=G.input_labels,
+                 outputs=G.output_labels, t=args.t)
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_figures(args) -> int:
+    import vegasim
+    from . import figures
+
+    m = vegasim.load_mission(args.mission)
+    for path in figures.write_all(m, pathlib.Path(args.out)):
+        print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="vega", description="VEGA-like launcher ascent control: model, "
+                                "trajectory, linearisation, design and analysis.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--mission", default="vv05-like", help="bundled mission name or folder (default vv05-like)")
+        return sp
+
+    common(sub.add_parser("mission", help="validate a mission and print its summary")).set_defaults(func=cmd_mission)
+
+    sp = common(sub.add_parser("trajectory", help="nominal ascent: key events and the trajectory table"))
+    sp.add_argument("--out", default=str(RESULTS / "trajectory"), help="output folder")
+    sp.set_defaults(func=cmd_trajectory)
+
+    sp = common(sub.add_parser("linearise", help="linear model (eq. 16-18) at one time"))
+    sp.add_argument("--t", type=float, required=True, help="time from liftoff [s]")
+    sp.add_argument("--modes", type=int, default=2, help="number of bending modes (default 2)")
+    sp.add_argument("--delta", nargs="*", metavar="FLAG=VALUE", help="uncertainty flags in [-1, 1]")
+    sp.add_argument("--out", default=None, help="folder for an .npz of the matrices")
+    sp.set_defaults(func=cmd_linearise)
+
+    sp = common(sub.add_parser("figures", help="the paper's Fig. 2 and Fig. 3 for the mission"))
+    sp.add_argument("--out", default=str(RESULTS / "figures"), help="output folder")
+    sp.set_defaults(func=cmd_figures)
+
+    # --- further subcommands register below (simulate, margins, tune, ...) ---
+    for mod in ("margins_cli", "simulate_cli", "tune_cli"):
+        try:
+            module = __import__(f"vegasim.{mod}", fromlist=["register"])
+        except ModuleNotFoundError as exc:
+            if exc.name != f"vegasim.{mod}":
+                raise
+            continue
+        module.register(sub, common)
+    return p
+
+
+def main(argv=None) -> int:
+    from .mission import MissionError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (MissionError, ValueError, FileNotFoundError) as exc:
+        msg = " ".join(str(exc).split())
+        print(f"vega {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
