@@ -66,6 +66,13 @@ def cmd_trajectory(args) -> int:
         fh.write(f"# nominal ascent of mission {m.name}; SI units (m, m/s, rad, Pa, kg, N); index t [s]\n")
         tr.to_csv(fh, float_format="%.8g")
     print(f"wrote {path}")
+    sig = vegasim.rigid_sigma_levels(m)
+    path = out / "rigid_sigma_levels.csv"
+    with open(path, "w") as fh:
+        fh.write("# Table 1 levels of the rigid flags read off the +-1 ascent runs: column '<param>:<flag>' = "
+                 "(x(+1) - x(-1))/2, SI units of the parameter; index t [s]\n")
+        sig.iloc[::10].to_csv(fh, float_format="%.8g")
+    print(f"wrote {path}")
     return 0
 
 
