@@ -1,0 +1,422 @@
+"""The VEGA structured H-infinity design problem of Fig. 7-8 (paper Sec. 3, 4.1).
+
+Generalised plant at one design time ``t`` (rigid body and nozzle, no bending: ``modes=0``;
+nominal TVC actuator and 2nd-order Pade delay)::
+
+    d = [psi_c, psi_dot_c, z_c, z_dot_c, v_w, psi_n, psi_dot_n, z_n, z_dot_n]   (scaled by W_in)
+    u = beta_c
+    e = [psi_e, psi_ins, z_ins, z_dot_ins, Qalpha, beta_c]                      (weighted by W_out)
+    y = [psi_e, psi_dot_e, z_e, z_dot_e] + noise
+
+Sign convention (as :mod:`vegasim.controller`): errors are *measured minus commanded*,
+``psi_e = psi_ins - psi_c`` etc., so ``beta_c = Kp psi_e + Kd psi_dot_e + Kz z_e + Kzd z_dot_e``
+with ``Kp, Kd > 0`` and small negative drift gains. The performance output ``psi_e`` is the
+*true* error (no noise); the measurements carry the noise ``n``.
+
+Weights (eq. 24-33, all angles scaled to deg by 180/pi so the bounds read in deg):
+
+* ``W_c = diag(pi/180 W_psic, pi/180 W_psidc, W_zc, W_zdc)``: command amplitudes in deg, deg/s,
+  m, m/s. Guidelines (Table 3): ``W_psidc ~ Kp/Kd`` and ``W_zc ~ (Kzd/Kz) W_zdc`` balance the
+  channels ``beta_c/d`` of the four gains (the paper writes ``W_zc ~ Kzd/Kz`` with ``W_zdc`` left
+  implicit; here ``W_zdc`` is a parameter, 1 m/s by default).
+* ``W_w``: 10 m/s (legacy); with a Dryden filter at the wind input it is ``sigma_w = 3`` scaling
+  unit white noise (Sec. 4.1.2).
+* ``W_n = diag(pi/180 0.02, pi/180 0.1, 0.01, 0.001)``.
+* ``W_psie = (180/pi)/S_max`` (constant), ``W_psi_ins(s) = (180/pi) ((h s + w)/(s + w/l))^-1``
+  with ``w = 20 rad/s``, ``h = -60 dB``, ``l = S_max`` (paper: ``l_psi = ||S_psi||_inf``).
+* ``W_z_ins = 1/z_max``, ``W_z_dot_ins = 1/z_dot_max``, ``W_Qalpha = 1/Qalpha_max`` with
+  ``Qalpha_max`` in Pa rad from the mission envelope at the point's Mach (this is the paper's
+  ``(180/pi)/Qalpha_max`` with the envelope in Pa deg).
+* ``W_u(s) = (180/pi) ((h_u s + w_u)/(s + w_u/l_u))^-1`` with ``w_u = 30 rad/s``,
+  ``l_u = beta_max`` [deg] and ``h_u = Kp`` [deg/deg] (fixed by the controller structure: at
+  high frequency ``beta_c/psi_c = Kp``, Table 3).
+
+Interpretation choices (documented because the paper leaves them implicit): ``h_u`` and
+``W_psidc``, ``W_zc``, ``W_zdc`` are free calibration parameters of :class:`DesignWeights`;
+the legacy-recovery calibration (:func:`calibrate_point`) adjusts them per point, the paper did
+the same fine-tuning by hand.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import control
+import numpy as np
+import pandas as pd
+
+from synthesis import hinfstruct, HinfstructResult
+from synthesis.weights import DEG, RAD2DEG, ConstantWeight, ShapingWeight, db2mag, diag
+
+from .actuation import delay_value, pade_delay, tvc_actuator
+from .linearise import linearise
+from .mission import Mission
+from .operating_point import operating_point
+
+__all__ = ["DesignWeights", "design_plant", "unweighted_plant", "tune_point", "TunePoint",
+           "DISTURBANCES", "ERRORS", "MEASUREMENTS", "GAINS", "K_SCALE", "K_BOUNDS",
+           "calibrate_point", "CalibrationResult", "save_weights", "load_weights", "WIND_LEVELS"]
+
+DISTURBANCES = ("psi_c", "psi_dot_c", "z_c", "z_dot_c", "v_w", "psi_n", "psi_dot_n", "z_n", "z_dot_n")
+ERRORS = ("psi_e", "psi_ins", "z_ins", "z_dot_ins", "Qalpha", "beta_c")
+MEASUREMENTS = ("psi_e", "psi_dot_e", "z_e", "z_dot_e")
+GAINS = ("Kp", "Kd", "Kz", "Kzd")
+WIND_LEVELS = ("moderate", "severe")
+
+#: typical gain magnitudes (rad/rad, rad/(rad/s), rad/m, rad/(m/s)): the NLP variables are K/K_SCALE
+K_SCALE = np.array([[1.0, 0.5, 1e-3, 5e-3]])
+#: search box for the random starts and the NLP (drift gains of either sign allowed)
+K_BOUNDS = (np.array([[0.05, 0.01, -0.02, -0.1]]), np.array([[6.0, 4.0, 0.005, 0.02]]))
+
+
+@dataclass(frozen=True)
+class DesignWeights:
+    """Parameters of the weights of Fig. 7 (paper eq. 24-33). Units as named.
+
+    Attributes
+    ----------
+    W_psic : attitude command amplitude [deg] (paper: 1).
+    W_psidc : attitude-rate command amplitude [deg/s] (guideline ``Kp/Kd`` times ``W_psic``).
+    W_zc : drift command amplitude [m] (guideline ``(Kzd/Kz) W_zdc``).
+    W_zdc : drift-rate command amplitude [m/s].
+    W_w : wind amplitude [m/s] (10, legacy) or ``sigma_w`` (3) with a Dryden filter.
+    W_n : noise amplitudes ``(psi [deg], psi_dot [deg/s], z [m], z_dot [m/s])``.
+    S_max : bound on the attitude sensitivity peak ``||S_psi||_inf`` (also ``l_psi``).
+    w_psi : bandwidth of ``W_psi_ins^-1`` [rad/s]; h_psi_db : its HF level [dB].
+    z_max, z_dot_max : drift and drift-rate bounds [m], [m/s].
+    qalpha_max : Qalpha bound [Pa rad]; ``None`` takes the mission envelope at the point's Mach.
+    w_u : actuation bandwidth [rad/s]; beta_max_deg : ``l_u`` [deg]; h_u : ``W_u^-1`` HF level
+        [deg/deg] (``Kp`` of the structure).
+    """
+
+    W_psic: float = 1.0
+    W_psidc: float = 2.0
+    W_zc: float = 3.0
+    W_zdc: float = 1.0
+    W_w: float = 10.0
+    W_n: tuple = (0.02, 0.1, 0.01, 0.001)
+    S_max: float = 2.0
+    w_psi: float = 20.0
+    h_psi_db: float = -60.0
+    z_max: float = 500.0
+    z_dot_max: float = 15.0
+    qalpha_max: float | None = None
+    w_u: float = 30.0
+    beta_max_deg: float = 6.5
+    h_u: float = 1.5
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "W_n":
+                if len(v) != 4 or any(not (math.isfinite(float(x)) and float(x) > 0) for x in v):
+                    raise ValueError(f"DesignWeights.W_n must be 4 positive numbers, got {v!r}")
+                object.__setattr__(self, "W_n", tuple(float(x) for x in v))
+            elif f.name == "h_psi_db":
+                if not math.isfinite(float(v)) or v >= 0:
+                    raise ValueError(f"DesignWeights.h_psi_db must be negative [dB], got {v!r}")
+            elif f.name == "qalpha_max" and v is None:
+                continue
+            elif not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"DesignWeights.{f.name} must be positive and finite, got {v!r}")
+        if self.S_max <= 1.0:
+            raise ValueError(f"DesignWeights.S_max must exceed 1 (a sensitivity peak), got {self.S_max}")
+
+    @classmethod
+    def from_guidelines(cls, Kp: float, Kd: float, Kz: float, Kzd: float, **kw) -> "DesignWeights":
+        """Starting weights from Table 3: ``W_psidc = Kp/Kd``, ``W_zc = Kzd/Kz W_zdc``, ``h_u = Kp``."""
+        W_zdc = kw.pop("W_zdc", 1.0)
+        return cls(W_psidc=abs(Kp / Kd), W_zc=abs(Kzd / Kz) * W_zdc, W_zdc=W_zdc, h_u=abs(Kp), **kw)
+
+    def replace(self, **kw) -> "DesignWeights":
+        return dataclasses.replace(self, **kw)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["W_n"] = list(d["W_n"])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "weights") -> "DesignWeights":
+        names = {f.name for f in dataclasses.fields(cls)}
+        bad = set(d) - names
+        if bad:
+            raise ValueError(f"{where}: unknown weight parameter(s) {sorted(bad)} (known: {sorted(names)})")
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: {exc}") from None
+
+    # ---- weight objects ----------------------------------------------------------------
+    def input_weights(self) -> list:
+        """``W_c`` (4), ``W_w``, ``W_n`` (4) as :class:`ConstantWeight` (SI per unit input)."""
+        c = [self.W_psic * DEG, self.W_psidc * DEG, self.W_zc, self.W_zdc]
+        n = [self.W_n[0] * DEG, self.W_n[1] * DEG, self.W_n[2], self.W_n[3]]
+        return [ConstantWeight(x) for x in c + [self.W_w] + n]
+
+    def output_weights(self, qalpha_max: float) -> list:
+        """``W_psie, W_psi_ins(s), W_z_ins, W_z_dot_ins, W_Qalpha, W_u(s)``."""
+        qa = self.qalpha_max if self.qalpha_max is not None else qalpha_max
+        return [
+            ConstantWeight(RAD2DEG / self.S_max),
+            ShapingWeight(w=self.w_psi, l=self.S_max, h=db2mag(self.h_psi_db)),
+            ConstantWeight(1.0 / self.z_max),
+            ConstantWeight(1.0 / self.z_dot_max),
+            ConstantWeight(1.0 / qa),
+            ShapingWeight(w=self.w_u, l=self.beta_max_deg, h=self.h_u),
+        ]
+
+
+def _actuation(mission: Mission) -> control.StateSpace:
+    """``beta_c -> [beta, beta_ddot]``: Pade delay then the nominal TVC actuator."""
+    return control.series(pade_delay(delay_value(mission)), tvc_actuator(mission))
+
+
+def unweighted_plant(mission: Mission, t: float, wind: str | None = None) -> control.StateSpace:
+    """Generalised plant ``P(s)`` of Fig. 8 without ``W_in``/``W_out`` (wind filter included).
+
+    Inputs ``DISTURBANCES + (beta_c,)`` (SI; with ``wind`` the fifth input is the unit white
+    noise ``n_w`` into the Dryden filter instead of ``v_w`` [m/s]); outputs
+    ``ERRORS + MEASUREMENTS``.
+    """
+    G = linearise(mission, t, modes=0)  # inputs beta, beta_ddot, v_w; outputs Qa, psi, psid, z, zd
+    act = _actuation(mission)
+    M = diag(act, np.eye(1))  # [beta_c, v_w] -> [beta, beta_ddot, v_w]
+    core = control.series(M, G)  # inputs [beta_c, v_w]
+    A, Bc, Cc, Dc = (np.asarray(x, float) for x in (core.A, core.B, core.C, core.D))
+    n = A.shape[0]
+    nd = len(DISTURBANCES)
+    B = np.zeros((n, nd + 1))
+    B[:, 4] = Bc[:, 1]
+    B[:, nd] = Bc[:, 0]
+    Dcore = np.zeros((5, nd + 1))  # core outputs as functions of [d, u]
+    Dcore[:, 4] = Dc[:, 1]
+    Dcore[:, nd] = Dc[:, 0]
+    iQ, ipsi, ipsid, iz, izd = range(5)
+    rows_C, rows_D = [], []
+
+    def out(core_row, extra=None):
+        c = Cc[core_row].copy() if core_row is not None else np.zeros(n)
+        d = Dcore[core_row].copy() if core_row is not None else np.zeros(nd + 1)
+        for j, v in (extra or {}).items():
+            d[j] += v
+        rows_C.append(c)
+        rows_D.append(d)
+
+    # e
+    out(ipsi, {0: -1.0})  # psi_e = psi_ins - psi_c
+    out(ipsi)
+    out(iz)
+    out(izd)
+    out(iQ)
+    out(None, {nd: 1.0})  # beta_c = u
+    # y = measured - commanded + noise
+    for k, r in enumerate((ipsi, ipsid, iz, izd)):
+        out(r, {k: -1.0, 5 + k: 1.0})
+    P = control.ss(A, B, np.array(rows_C), np.array(rows_D))
+    if wind is not None:
+        Gw = _dryden(mission, t, wind)
+        Win = diag(np.eye(4), Gw, np.eye(5))
+        P = control.series(Win, P)
+    return P
+
+
+def _dryden(mission: Mission, t: float, level: str) -> control.StateSpace:
+    from .wind import buildup_profile, dryden_filter
+
+    if level not in WIND_LEVELS:
+        raise ValueError(f"wind must be None or one of {WIND_LEVELS}, got {level!r}")
+    op = operating_point(mission, t)
+    v_wp = float(buildup_profile(op.h))
+    return control.ss(dryden_filter(op.V, op.h, level, v_wp))
+
+
+def design_plant(mission: Mission, t: float, weights: DesignWeights | None = None,
+                 wind: str | None = None) -> control.StateSpace:
+    """Weighted generalised plant ``P~ = diag(W_out, I) P diag(W_in, I)`` (Fig. 8).
+
+    Parameters
+    ----------
+    mission : the mission; t : design time [s].
+    weights : weight parameters (default :class:`DesignWeights`).
+    wind : ``None`` (legacy: ``W_w`` scales ``v_w`` directly) or ``"moderate"``/``"severe"``:
+        the Dryden filter of eq. 34 at the wind input, with ``V`` and ``h`` of the nominal
+        trajectory at ``t`` and ``v_wp`` from the build-up envelope eq. 35. Then ``W_w`` is
+        ``sigma_w`` (pass ``weights.replace(W_w=3)``).
+
+    Returns
+    -------
+    control.StateSpace with inputs ``DISTURBANCES + ("beta_c",)`` (weighted, unit-size) and
+    outputs ``ERRORS + MEASUREMENTS``; the last 4 outputs and the last input are ``y`` and ``u``.
+    """
+    w = weights if weights is not None else DesignWeights()
+    P = unweighted_plant(mission, t, wind)
+    qa = float(mission.qalpha_max(operating_point(mission, t).mach))
+    Win = diag(*w.input_weights(), np.eye(1))
+    Wout = diag(*w.output_weights(qa), np.eye(4))
+    Pw = control.series(Win, P, Wout)
+    return control.ss(Pw.A, Pw.B, Pw.C, Pw.D, inputs=list(DISTURBANCES) + ["beta_c"],
+                      outputs=list(ERRORS) + [f"y_{m}" for m in MEASUREMENTS],
+                      name=f"design_t{t:g}".replace(".", "_"))
+
+
+# --------------------------------------------------------------------------------------------
+# Tuning
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TunePoint:
+    """Result of :func:`tune_point` at one design time."""
+
+    t: float
+    K: np.ndarray  # (Kp, Kd, Kz, Kzd)
+    gamma: float  # exact norm of the returned closed loop
+    gamma_grid: float
+    weights: DesignWeights
+    wind: str | None
+    result: HinfstructResult = field(repr=False, compare=False)
+
+    def gains(self) -> dict:
+        return dict(zip(GAINS, (float(k) for k in self.K)))
+
+
+def _grid(P: control.StateSpace) -> np.ndarray:
+    # fixed, explicit grid (rad/s): the rigid/TVC/delay dynamics lie in 1e-3..1e3
+    return np.logspace(-3, 3, 100)
+
+
+def tune_point(mission: Mission, t: float, weights: DesignWeights | None = None, wind: str | None = None,
+               starts: int = 5, seed: int = 0, omega: np.ndarray | None = None, **kw) -> TunePoint:
+    """Structured H-infinity tuning of ``K = [Kp, Kd, Kz, Kzd]`` at one design time.
+
+    Random starts in the box :data:`K_BOUNDS` (never the baseline gains), scaled by
+    :data:`K_SCALE`; extra keyword arguments go to :func:`synthesis.hinfstruct`.
+    ``gamma`` is the exact H-infinity norm of the weighted closed loop (a local optimum).
+    """
+    w = weights if weights is not None else DesignWeights()
+    P = design_plant(mission, t, w, wind)
+    om = _grid(P) if omega is None else omega
+    kw.setdefault("K_scale", K_SCALE)
+    kw.setdefault("K_bounds", K_BOUNDS)
+    res = hinfstruct(P, 4, 1, starts=starts, seed=seed, omega=om, **kw)
+    return TunePoint(float(t), np.asarray(res.K, float).ravel(), float(res.gamma), float(res.gamma_grid),
+                     w, wind, res)
+
+
+# --------------------------------------------------------------------------------------------
+# Legacy recovery: automatic weight calibration
+# --------------------------------------------------------------------------------------------
+
+#: DesignWeights fields adjusted by the calibration (log space), one per gain:
+#: ``h_u`` caps Kp, ``W_psidc`` penalises Kd, ``z_max`` pulls Kz (Table 3: ``z_ins/psi_c = Kp/Kz``
+#: at DC), ``W_zdc`` penalises Kzd.
+CAL_PARAMS = ("h_u", "W_psidc", "z_max", "W_zdc")
+#: sign of d log|K_i| / d log p_i (initial slope magnitude 1)
+_CAL_SIGN = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Calibrated weights at one point and the achieved relative gain mismatch."""
+
+    t: float
+    weights: DesignWeights
+    K: np.ndarray
+    K_baseline: np.ndarray
+    gamma: float
+    rel_error: np.ndarray  # (K - K_b)/|K_b| per gain
+    n_tunings: int
+    history: tuple = ()
+
+    @property
+    def max_rel_error(self) -> float:
+        return float(np.max(np.abs(self.rel_error)))
+
+
+def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], weights0: DesignWeights | None = None,
+                    starts: int = 5, seed: int = 0, cal_starts: int = 2, max_nfev: int = 12,
+                    tol: float = 1e-2, wind: str | None = None) -> CalibrationResult:
+    """Calibrate the :data:`CAL_PARAMS` weights so that tuning recovers ``K_baseline``.
+
+    Outer loop: ``scipy.optimize.least_squares`` (trust-region reflective, forward differences
+    in log parameters, each parameter within a factor 30 of its start) on the relative mismatch
+    ``(K(w) - K_b)/|K_b|``. Inner loop: :func:`tune_point` from ``cal_starts`` random starts
+    with a fixed ``seed`` (so ``K(w)`` is a deterministic map). The best iterate is re-tuned
+    from ``starts`` random starts and that result is returned. The baseline enters only the
+    weights, never the starting gains. Starts from the Table 3 guidelines unless ``weights0``.
+    The mismatch reached is reported honestly in ``rel_error`` (no guarantee of ``tol``).
+    """
+    from scipy.optimize import least_squares
+
+    Kb = np.asarray(K_baseline, float).ravel()
+    w0 = weights0 if weights0 is not None else DesignWeights.from_guidelines(*Kb)
+    x0 = np.log([getattr(w0, p) for p in CAL_PARAMS])
+    cache: dict = {}
+    hist: list = []
+
+    def weights_of(x):
+        return w0.replace(**dict(zip(CAL_PARAMS, (float(v) for v in np.exp(x)))))
+
+    def resid(x):
+        key = tuple(np.round(x, 10))
+        if key not in cache:
+            tp = tune_point(mission, t, weights_of(x), wind=wind, starts=cal_starts, seed=seed)
+            r = (tp.K - Kb) / np.abs(Kb)
+            cache[key] = (r, tp)
+            hist.append((weights_of(x).to_dict(), tp.K.tolist(), float(tp.gamma), float(np.max(np.abs(r)))))
+        return cache[key][0]
+
+    if np.max(np.abs(resid(x0))) > tol / 2:
+        lo, hi = x0 - np.log(30.0), x0 + np.log(30.0)
+
+        class _Done(Exception):
+            pass
+
+        def f(x):
+            r = resid(x)
+            if np.max(np.abs(r)) < tol / 2:
+                raise _Done
+            return r
+
+        try:
+            least_squares(f, x0, bounds=(lo, hi), method="trf", diff_step=0.02, max_nfev=max_nfev,
+                          xtol=1e-6, ftol=1e-8, gtol=1e-8)
+        except _Done:
+            pass
+    key = min(cache, key=lambda k: np.max(np.abs(cache[k][0])))
+    w = weights_of(np.array(key))
+    tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed)
+    return CalibrationResult(float(t), w, tp.K, Kb, tp.gamma, (tp.K - Kb) / np.abs(Kb), len(cache) + 1,
+                             tuple(hist))
+
+
+def save_weights(path, weights: dict[float, DesignWeights], meta: dict | None = None) -> None:
+    """JSON ``{"meta": ..., "points": [{"t": t, "weights": {...}}, ...]}``."""
+    doc = {"meta": meta or {}, "points": [{"t": float(t), "weights": w.to_dict()} for t, w in sorted(weights.items())]}
+    p = pathlib.Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(doc, indent=2) + "\n")
+
+
+def load_weights(path) -> dict[float, DesignWeights]:
+    """Inverse of :func:`save_weights`; errors name the file and the point."""
+    p = pathlib.Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{p}: cannot read weights JSON: {exc}") from None
+    if not isinstance(doc, dict) or "points" not in doc:
+        raise ValueError(f"{p}: expected an object with a 'points' list")
+    out = {}
+    for i, item in enumerate(doc["points"]):
+        try:
+            out[float(item["t"])] = DesignWeights.from_dict(item["weights"], where=f"{p}: point {i}")
+        except (KeyError, TypeError):
+            raise ValueError(f"{p}: point {i} needs 't' and 'weights'") from None
+    return out
