@@ -13,7 +13,10 @@ from .operating_point import OperatingPoint, operating_point
 from .linearise import linearise, trim
 from .model import build_model
 from .uncertainty import rigid_sigma_levels
+from .simulation import FlightResult, simulate
+from .batch import run_batch
 
 __all__ = ["FLAGS", "Mission", "MissionError", "load_mission", "nominal_trajectory", "ascent_events",
-           "OperatingPoint", "operating_point", "linearise", "trim", "build_model", "rigid_sigma_levels"]
+           "OperatingPoint", "operating_point", "linearise", "trim", "build_model", "rigid_sigma_levels",
+           "simulate", "run_batch", "FlightResult"]
 __version__ = "0.1.0"

@@ -52,6 +52,7 @@ import hashlib
 import math
 import os
 import pathlib
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -69,7 +70,7 @@ from .model import build_model, state_names
 from .operating_point import schedule
 from .uncertainty import check_delta
 
-__all__ = ["FlightResult", "simulate", "pole_placement_schedule", "flight_kernel", "NOISE_STD",
+__all__ = ["FlightResult", "simulate", "plot_flight", "pole_placement_schedule", "flight_kernel", "NOISE_STD",
            "DIVERGENCE_LIMITS", "N_BUFFER", "controller_coefficients", "resolve_controller"]
 
 #: 1-sigma sensor noise on psi_ins [rad], psi_dot_ins [rad/s], z_ins [m], z_dot_ins [m/s] (eq. 25 W_n)
@@ -86,6 +87,8 @@ T_START = 1.0
 _N_COEF = 17  # Kp Kd Kz Kzd | H1 b0 b1 a1 | H3 b0 b1 b2 a1 a2 | H4 b0 b1 b2 a1 a2
 _N_CONST = 4 + N_BUFFER  # tau_f, wn, zeta, (bmax, rmax) -> see _build_step
 _KERNELS: dict = {}
+#: compiler flags (override with $VEGASIM_CFLAGS, e.g. add -march=native; part of the cache key)
+_CFLAGS = "-O3 -fno-math-errno"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -138,9 +141,7 @@ class FlightResult:
         """Fig. 10-style plots: Qalpha [kPa deg] versus Mach with the envelope, beta [deg] versus t.
 
         Returns the two ``matplotlib.figure.Figure`` objects (no pyplot)."""
-        from .plotting_simulation import plot_flight  # pragma: no cover - thin wrapper
-
-        return plot_flight(self, mission)  # pragma: no cover
+        return plot_flight(self, mission)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -167,22 +168,35 @@ def pole_placement_schedule(mission: Mission, w: float = 2.5, zeta: float = 0.7,
     return GainSchedule(name, tuple(pts))
 
 
+def _baseline(mission: Mission) -> GainSchedule:
+    try:
+        from .baseline import baseline_schedule  # lazy: a separate module
+    except ModuleNotFoundError as exc:
+        if exc.name != "vegasim.baseline":
+            raise
+        raise ValueError("controller 'baseline': vegasim.baseline is not available; pass a GainSchedule "
+                         "or a CSV with all filter columns") from None
+    return baseline_schedule(mission)
+
+
 def resolve_controller(mission: Mission, controller) -> tuple[GainSchedule, str]:
     """``"baseline"``, a :class:`GainSchedule` or a CSV path -> (schedule, name for the record)."""
     if isinstance(controller, GainSchedule):
         return controller, controller.meta.get("source", controller.name)
     if isinstance(controller, str) and controller == "baseline":
-        from .baseline import baseline_schedule  # lazy: written separately
-
-        return baseline_schedule(mission), "baseline"
+        return _baseline(mission), "baseline"
     if isinstance(controller, (str, os.PathLike)):
-        from .baseline import baseline_schedule
         from .trajectory import nominal_trajectory
+
+        baseline_schedule = _baseline
 
         nom = nominal_trajectory(mission)
         tt, vv = nom.index.to_numpy(), nom["v_ng"].to_numpy()
-        sch = GainSchedule.from_csv(controller, v_ng_of_t=lambda t: np.interp(t, tt, vv),
-                                    default=baseline_schedule(mission))
+        try:
+            default = baseline_schedule(mission)
+        except ValueError:
+            default = None  # no baseline yet: filter columns must be in the file
+        sch = GainSchedule.from_csv(controller, v_ng_of_t=lambda t: np.interp(t, tt, vv), default=default)
         return sch, str(controller)
     raise TypeError(f"controller must be 'baseline', a GainSchedule or a CSV path, got {controller!r}")
 
@@ -325,7 +339,8 @@ def _kernel_key(modes: int, T: float, n_sub: int) -> str:
     for f in (mdl.dynamics, mdl.outputs, mdl.aux):
         hsh.update(f.serialize().encode())
     hsh.update(pathlib.Path(__file__).read_bytes())
-    hsh.update(f"{modes}|{T!r}|{n_sub}|{CHUNK}|{N_BUFFER}|{ca.__version__}".encode())
+    flags = os.environ.get("VEGASIM_CFLAGS", _CFLAGS)
+    hsh.update(f"{modes}|{T!r}|{n_sub}|{CHUNK}|{N_BUFFER}|{ca.__version__}|{flags}|{platform.machine()}".encode())
     return hsh.hexdigest()[:16]
 
 
@@ -349,7 +364,8 @@ def _compile(chunk: ca.Function, key: str) -> pathlib.Path | None:
         cg.generate(tmp + os.sep)
         src = pathlib.Path(tmp) / f"flight_{key}.c"
         tmp_so = pathlib.Path(tmp) / "out.so"
-        r = subprocess.run([cc, "-O2", "-fPIC", "-shared", str(src), "-o", str(tmp_so), "-lm"],
+        flags = os.environ.get("VEGASIM_CFLAGS", _CFLAGS).split()
+        r = subprocess.run([cc, *flags, "-fPIC", "-shared", str(src), "-o", str(tmp_so), "-lm"],
                            capture_output=True, text=True)
         if r.returncode != 0:
             return None
@@ -366,7 +382,7 @@ class _CKernel:
     ``(nw, n)`` array is one contiguous block: the kernel walks the flight in place.
     """
 
-    def __init__(self, so: pathlib.Path, name: str, fn: ca.Function):
+    def __init__(self, so: pathlib.Path, name: str):
         self.lib = ctypes.CDLL(str(so))
         self.f = getattr(self.lib, name)
         work = getattr(self.lib, name + "_work")
@@ -382,7 +398,6 @@ class _CKernel:
         self.w = (ctypes.c_double * n_w)()
         self.f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
         self.f.restype = ctypes.c_int
-        self.sizes = [fn.size1_in(i) for i in range(3)], [fn.size1_out(i) for i in range(2)]
 
     def run(self, X0: np.ndarray, W: np.ndarray, c: np.ndarray, Xs: np.ndarray, O: np.ndarray, i: int) -> None:
         """Chunk ``i``: reads ``W[:, i*CHUNK:...]``, writes ``Xs``/``O`` columns (all F-ordered)."""
@@ -422,24 +437,31 @@ def flight_kernel(modes: int, T: float, n_sub: int = N_SUB, backend: str = "auto
     mkey = (modes, float(T), int(n_sub), backend)
     if mkey in _KERNELS:
         return _KERNELS[mkey]
-    step = _build_step(modes, T, n_sub)
-    acc = step.mapaccum("acc", CHUNK)
-    X0 = ca.MX.sym("X0", step.size1_in(0))
-    W = ca.MX.sym("W", step.size1_in(1), CHUNK)
-    C = ca.MX.sym("c", step.size1_in(2))
-    Xs, outs = acc(X0, W, ca.repmat(C, 1, CHUNK))
     key = _kernel_key(modes, T, n_sub)
     name = f"flight_{key}"
-    chunk = ca.Function(name, [X0, W, C], [Xs, outs])
+    cached = _cache_dir() / f"{name}.so"
     kern, used = None, "vm"
-    if backend in ("auto", "c"):
-        so = _compile(chunk, key)
-        if so is not None:
-            kern, used = _CKernel(so, name, chunk), "c"
-        elif backend == "c":
-            raise RuntimeError("C backend requested but compilation failed (is gcc installed?)")
+    if backend in ("auto", "c") and cached.is_file():
+        try:
+            kern, used = _CKernel(cached, name), "c"  # no need to rebuild the graph
+        except OSError:  # a corrupt cache entry: rebuild below
+            cached.unlink(missing_ok=True)
     if kern is None:
-        kern = _VMKernel(chunk.expand() if backend != "vm-mx" else chunk)
+        step = _build_step(modes, T, n_sub)
+        acc = step.mapaccum("acc", CHUNK)
+        X0 = ca.MX.sym("X0", step.size1_in(0))
+        W = ca.MX.sym("W", step.size1_in(1), CHUNK)
+        C = ca.MX.sym("c", step.size1_in(2))
+        Xs, outs = acc(X0, W, ca.repmat(C, 1, CHUNK))
+        chunk = ca.Function(name, [X0, W, C], [Xs, outs])
+        if backend in ("auto", "c"):
+            so = _compile(chunk, key)
+            if so is not None:
+                kern, used = _CKernel(so, name), "c"
+            elif backend == "c":
+                raise RuntimeError("C backend requested but compilation failed (is gcc installed?)")
+        if kern is None:
+            kern = _VMKernel(chunk.expand())
     _KERNELS[mkey] = (kern, used)
     return kern, used
 
@@ -479,20 +501,20 @@ def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int,
     if tp[0] < sch.t[0] or tp[-1] > sch.t[-1] + 1e-9:
         raise ValueError(f"flight [{tp[0]:g}, {tp[-1]:g}] s outside the ascent [{sch.t[0]:g}, {sch.t[-1]:g}] s")
 
-    def interp(arr):
-        return np.stack([np.interp(tp, sch.t, arr[:, j]) for j in range(arr.shape[1])], axis=1)
+    i0 = np.clip(np.searchsorted(sch.t, tp, side="right") - 1, 0, len(sch.t) - 2)
+    wgt = ((tp - sch.t[i0]) / (sch.t[i0 + 1] - sch.t[i0]))[:, None]
+
+    def interp(arr):  # linear interpolation of the rows of a schedule table at tp
+        return (1.0 - wgt) * arr[i0] + wgt * arr[i0 + 1]
 
     dvec = np.array([delta.get(f, 0.0) for f in FLAGS])
     # p = p0 + sigma delta (the model's ``params``; affine, so it commutes with the interpolation)
     p_grid = sch.p0 + sch.sigma @ dvec
     p = interp(p_grid)
-    p0 = interp(sch.p0)
-    mach, h = (np.interp(tp, sch.t, a) for a in (sch.mach, sch.h))
-    V = p0[:, sch.names.index("V")]
-    ia = sch.names.index("acc")
-    v_ng = np.interp(tp, sch.t, sch.v_ng)
+    iv, ia = sch.names.index("V"), sch.names.index("acc")
+    mach, h, V, acc0, v_ng = interp(np.stack([sch.mach, sch.h, sch.p0[:, iv], sch.p0[:, ia], sch.v_ng], axis=1)).T
     if freeze_t is None:  # dispersed v_ng: the nominal plus the integral of the acceleration change
-        dacc = p[:, ia] - p0[:, ia]
+        dacc = p[:, ia] - acc0
         v_ng = v_ng + np.concatenate([[0.0], np.cumsum(0.5 * (dacc[1:] + dacc[:-1]) * T)])
     ss, ww = np.random.SeedSequence(seed).spawn(2)
     vw = make_wind(wind).sample(t, h, V, np.random.default_rng(ww))
@@ -710,3 +732,46 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
             "noise": float(noise), "freeze_t": freeze_t, "tau": su.tau, "mission": str(m.path)}
     return FlightResult(history=df, metrics=metrics, status=status, t_end=t_fin, delta=d,
                         wind=_record_wind(wind), seed=seed, controller=cname, options=opts)
+
+
+# ----------------------------------------------------------------------------------------------
+# Plotting (matplotlib Figures, no pyplot)
+# ----------------------------------------------------------------------------------------------
+
+def plot_flight(result: FlightResult, mission: Mission | None = None):
+    """The paper's Fig. 10 (Qalpha [kPa deg] versus Mach, with the envelope) and beta [deg] versus t.
+
+    Returns ``(fig_qalpha, fig_beta)`` (``matplotlib.figure.Figure``)."""
+    from matplotlib.figure import Figure
+
+    if result.history is None:
+        raise ValueError("this result kept no history (run_batch(..., keep_history=True))")
+    h = result.history
+    m = mission if mission is not None else load_mission(result.options.get("mission", "vv05-like"))
+    k = 180.0 / math.pi / 1e3  # Pa rad -> kPa deg
+    f1 = Figure(figsize=(6.4, 4.2), layout="constrained")
+    ax = f1.add_subplot()
+    mach = np.linspace(0.0, max(float(h["mach"].max()), 1.0), 400)
+    env = m.qalpha_max(mach) * k
+    ax.plot(mach, env, "k--", lw=1.5, label="envelope")
+    ax.plot(mach, -env, "k--", lw=1.5)
+    ax.plot(h["mach"], h["Qalpha"] * k, lw=1.0, label=f"flight ({result.status})")
+    ax.set_xlabel("Mach [-]")
+    ax.set_ylabel(r"$Q\alpha$ [kPa deg]")
+    ax.set_title(f"Qalpha versus Mach: controller {result.controller}, wind {result.wind}, seed {result.seed}",
+                 fontsize="small")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    f2 = Figure(figsize=(6.4, 4.2), layout="constrained")
+    ax = f2.add_subplot()
+    bmax = math.degrees(m.value("tvc", "max_deflection"))
+    ax.plot(h["t"], np.degrees(h["beta"]), lw=1.0, label=r"$\beta$")
+    ax.plot(h["t"], np.degrees(h["beta_c"]), lw=0.6, alpha=0.6, label=r"$\beta_c$")
+    for s_ in (1, -1):
+        ax.axhline(s_ * bmax, color="k", ls="--", lw=1.0, label="deflection limit" if s_ > 0 else None)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"$\beta$ [deg]")
+    ax.set_title("TVC deflection", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    return f1, f2
