@@ -1,0 +1,146 @@
+"""``vega margins`` and ``vega baseline``: loop margins of a gain schedule and the classical baseline.
+
+Registered by :func:`vegasim.cli.build_parser` through :func:`register`. Units at this edge: the
+printed table gives gains in dB, delay margins in ms and frequencies in rad/s; the CSV files keep
+SI units (dB, s, rad/s) and say so in their header line.
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+
+import numpy as np
+
+__all__ = ["register", "cmd_margins", "cmd_baseline", "load_schedule"]
+
+RESULTS = pathlib.Path("results")
+
+
+def load_schedule(mission, name: str):
+    """``baseline`` or the path of a gain-schedule CSV (missing filter columns from the baseline)."""
+    from .baseline import baseline_schedule
+    from .trajectory import nominal_trajectory
+
+    base = baseline_schedule(mission)
+    if name == "baseline":
+        return base
+    path = pathlib.Path(name)
+    if not path.is_file():
+        raise ValueError(f"--controller: '{name}' is neither 'baseline' nor an existing CSV file")
+    tr = nominal_trajectory(mission)
+    t, v = tr.index.to_numpy(dtype=float), tr["v_ng"].to_numpy(dtype=float)
+    return type(base).from_csv(path, v_ng_of_t=lambda x: float(np.interp(x, t, v)), default=base)
+
+
+def _fmt(x: float, scale: float = 1.0, width: int = 8, prec: int = 1) -> str:
+    if isinstance(x, str):
+        return f"{x:>{width}}"
+    if math.isnan(x):
+        return f"{'n/a':>{width}}"
+    if math.isinf(x):
+        return f"{('+' if x > 0 else '-') + 'inf':>{width}}"
+    return f"{x * scale:{width}.{prec}f}"
+
+
+def print_table(df, req) -> None:
+    """Margins table at the user's edge: dB, ms, rad/s; ``*`` marks a failed requirement."""
+    head = (f"{'t [s]':>6} {'LF-GM[dB]':>10} {'DM[ms]':>8} {'wc[r/s]':>8} {'HF-GM[dB]':>10} "
+            f"{'GMf[dB]':>8} {'DMf[ms]':>8} {'mode1':>6} {'mode2':>6} {'stable':>6}  verdict")
+    print(head)
+    print(f"{'req.':>6} {'>= %g' % req['lf_gm_db_min']:>10} {'>= %g' % (1e3 * req['dm_s_min']):>8} {'':>8} "
+          f"{'<= %g' % req['hf_gm_db_max']:>10} {'<= %g' % req['gmf_db_max']:>8} "
+          f"{'>= %g' % (1e3 * req['dmf_s_min']):>8}")
+    for _, r in df.iterrows():
+        def mark(key):
+            return " " if r[f"pass_{key}"] else "*"
+        print(f"{r['t']:6.0f} {_fmt(r['lf_gm_db'], width=9)}{mark('lf_gm_db_min')} "
+              f"{_fmt(r['dm_s'], 1e3, 7, 0)}{mark('dm_s_min')} {_fmt(r['wc'], width=8, prec=2)} "
+              f"{_fmt(r['hf_gm_db'], width=9)}{mark('hf_gm_db_max')} {_fmt(r['gmf_db'], width=7)}"
+              f"{mark('gmf_db_max')} {_fmt(r['dmf_s'], 1e3, 7, 0)}{mark('dmf_s_min')} "
+              f"{r.get('mode1_stab', ''):>6} {r.get('mode2_stab', ''):>6} {str(bool(r['stable'])):>6}  "
+              f"{'PASS' if r['pass_all'] else 'FAIL'}")
+    print("(* = requirement not met; GMf over gain-stabilised modes, DMf over phase-stabilised modes; "
+          "+-inf = no such mode)")
+
+
+def nichols_figure(mission, schedule, path, req, delta=None):
+    """The paper's Fig. 16a: Nichols chart of the design points, exact delay, bending in the loop."""
+    from matplotlib.figure import Figure
+
+    from synthesis.plotting import nichols_chart
+
+    from .loops import ExactDelayLoop, loop_grid, open_loop
+    from .operating_point import operating_point
+
+    loops, labels, grids = [], [], []
+    for t in mission.design_points:
+        pt = schedule.at(operating_point(mission, float(t), delta).v_ng)
+        L = open_loop(mission, float(t), pt, delta, delay="exact")
+        loops.append(L)
+        labels.append(f"t = {t:g} s")
+        grids.append(loop_grid(L.rational if isinstance(L, ExactDelayLoop) else L))
+    omega = np.unique(np.concatenate(grids))
+    omega = omega[(omega >= 0.01) & (omega <= 200.0)]
+    fig = Figure(figsize=(9, 7), constrained_layout=True)
+    ax = fig.add_subplot()
+    nichols_chart(loops, ax=ax, labels=labels, requirements=req, omega=omega, phase_range=(-720.0, 0.0))
+    ax.set_ylim(-40.0, 40.0)
+    ax.set_title(f"Open loop broken at the TVC command, schedule '{schedule.name}', mission {mission.name}\n"
+                 "(nominal; exact 39 ms delay, actuator and 2 bending modes; 0.01-200 rad/s)", fontsize=10)
+    ax.legend(loc="upper right", fontsize=8, ncol=2)
+    fig.savefig(path, dpi=130)
+
+
+def cmd_margins(args) -> int:
+    import vegasim
+
+    from .loops import margins_table, nominal_requirements
+
+    m = vegasim.load_mission(args.mission)
+    sched = load_schedule(m, args.controller)
+    req = nominal_requirements(m)
+    df = margins_table(m, sched, delay="exact", requirements=req)
+    print(f"loop margins of schedule '{sched.name}' on mission {m.name} (nominal, exact delay, "
+          "2 bending modes; loop broken at the controller output)")
+    print_table(df, req)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "margins.csv"
+    with open(path, "w") as fh:
+        fh.write(f"# margins of schedule '{sched.name}' on {m.name}, nominal, Table 2 nominal bounds; "
+                 "gains [dB], delay margins [s], frequencies [rad/s], t [s]\n")
+        df.to_csv(fh, index=False, float_format="%.8g")
+    print(f"wrote {path}")
+    path = out / "nichols.png"
+    nichols_figure(m, sched, path, req)
+    print(f"wrote {path}")
+    return 0 if bool(df["pass_all"].all()) or not args.strict else 1
+
+
+def cmd_baseline(args) -> int:
+    import vegasim
+
+    from .baseline import baseline_schedule
+
+    m = vegasim.load_mission(args.mission)
+    sched = baseline_schedule(m)
+    print(sched.to_pandas().to_string(index=False, float_format=lambda x: f"{x:.5g}"))
+    path = pathlib.Path(args.out) / "gains.csv"
+    sched.to_csv(path)
+    print(f"wrote {path}")
+    return 0
+
+
+def register(sub, common) -> None:
+    """Add the ``margins`` and ``baseline`` subcommands to the ``vega`` parser."""
+    sp = common(sub.add_parser("margins", help="Table 2 loop margins of a gain schedule at the design "
+                                                "points, with a Nichols chart"))
+    sp.add_argument("--controller", default="baseline",
+                    help="'baseline' or a gain-schedule CSV (t, Kp, Kd, Kz, Kzd[, v_ng, filters])")
+    sp.add_argument("--out", default=str(RESULTS / "margins"), help="output folder (margins.csv, nichols.png)")
+    sp.add_argument("--strict", action="store_true", help="exit with status 1 if a requirement fails")
+    sp.set_defaults(func=cmd_margins)
+
+    sp = common(sub.add_parser("baseline", help="classical PD baseline schedule (writes gains.csv)"))
+    sp.add_argument("--out", default=str(RESULTS / "baseline"), help="output folder")
+    sp.set_defaults(func=cmd_baseline)
