@@ -340,7 +340,7 @@ class CalibrationResult:
 
 
 def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], weights0: DesignWeights | None = None,
-                    starts: int = 5, seed: int = 0, cal_starts: int = 2, max_nfev: int = 12,
+                    starts: int = 5, seed: int = 0, cal_starts: int = 2, max_nfev: int = 20,
                     tol: float = 1e-2, wind: str | None = None) -> CalibrationResult:
     """Calibrate the :data:`CAL_PARAMS` weights so that tuning recovers ``K_baseline``.
 
@@ -385,7 +385,7 @@ def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], wei
             return r
 
         try:
-            least_squares(f, x0, bounds=(lo, hi), method="trf", diff_step=0.02, max_nfev=max_nfev,
+            least_squares(f, x0, bounds=(lo, hi), method="trf", diff_step=0.05, max_nfev=max_nfev,
                           xtol=1e-6, ftol=1e-8, gtol=1e-8)
         except _Done:
             pass

@@ -1,0 +1,170 @@
+"""``vega tune``: structured H-infinity designs at the 9 design points (paper Sec. 3-4.1).
+
+``--design legacy`` recovers the baseline: weights from the Table 3 guidelines, calibrated
+automatically per point (:func:`vegasim.design.calibrate_point`) unless ``--weights FILE`` gives
+stored calibrated weights. ``--design wind-moderate|wind-severe`` uses the legacy weights with
+the Dryden filter at the wind input and ``W_w = 3``. Writes ``gains.csv`` (``t, v_ng, Kp, Kd, Kz,
+Kzd``, baseline filters, ``gamma`` (gridded lower bound), ``gamma_exact``), ``weights.json`` and
+the figures (Fig. 9 for legacy, Fig. 12-13 for the wind designs).
+"""
+from __future__ import annotations
+
+import pathlib
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["register", "cmd_tune", "tune_schedule"]
+
+DEFAULT_LEGACY_WEIGHTS = pathlib.Path("results/tune/legacy/weights.json")
+
+
+def _baseline(m):
+    """Baseline gains DataFrame and schedule (lazy import: :mod:`vegasim.baseline`)."""
+    from .baseline import baseline_gains, baseline_schedule
+
+    return baseline_gains(m), baseline_schedule(m)
+
+
+def _job(args):
+    mission_name, t, wdict, wind, starts, seed, Kb, calibrate = args
+    import vegasim
+    from .design import DesignWeights, calibrate_point, tune_point
+
+    m = vegasim.load_mission(mission_name)
+    w = DesignWeights.from_dict(wdict) if wdict is not None else None
+    if calibrate:
+        c = calibrate_point(m, t, Kb, weights0=w, starts=starts, seed=seed)
+        return t, c.weights.to_dict(), c.K.tolist(), float("nan"), float(c.gamma)
+    tp = tune_point(m, t, w, wind=wind, starts=starts, seed=seed)
+    return t, tp.weights.to_dict(), tp.K.tolist(), tp.gamma_grid, tp.gamma
+
+
+def tune_schedule(mission_name: str, times, weights: dict, wind=None, starts=5, seed=0, workers=1,
+                  K_baseline: dict | None = None, calibrate=False, progress=True) -> pd.DataFrame:
+    """Tune (or calibrate and tune) every design time; returns ``t, Kp, Kd, Kz, Kzd, gamma,
+    gamma_exact`` and a ``weights`` column of dicts. ``gamma`` is the gridded bound (NaN after a
+    calibration), ``gamma_exact`` the exact norm."""
+    from tqdm import tqdm
+
+    jobs = [(mission_name, float(t), weights[float(t)].to_dict() if weights.get(float(t)) is not None else None,
+             wind, starts, seed, None if K_baseline is None else K_baseline[float(t)], calibrate) for t in times]
+    rows = []
+    bar = tqdm(total=len(jobs), desc="design points", disable=not progress)
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            for r in ex.map(_job, jobs):
+                rows.append(r)
+                bar.update()
+    else:
+        for j in jobs:
+            rows.append(_job(j))
+            bar.update()
+    bar.close()
+    df = pd.DataFrame([{"t": t, **dict(zip(("Kp", "Kd", "Kz", "Kzd"), K)), "gamma": g, "gamma_exact": ge,
+                        "weights": w} for t, w, K, g, ge in rows])
+    return df.sort_values("t").reset_index(drop=True)
+
+
+def cmd_tune(args) -> int:
+    import vegasim
+    from .controller import ControllerPoint, GainSchedule
+    from .design import DesignWeights, load_weights, save_weights
+    from .operating_point import operating_point
+    from . import tune_plots
+
+    m = vegasim.load_mission(args.mission)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    times = [float(t) for t in (args.points or m.design_points)]
+    base_df, base_sched = _baseline(m)
+    Kb = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in base_df.itertuples()}
+    wind = None if args.design == "legacy" else args.design.split("-", 1)[1]
+    wfile = args.weights
+    if wfile is None and wind is not None:
+        wfile = str(DEFAULT_LEGACY_WEIGHTS)
+    if wfile is not None:
+        weights = load_weights(wfile)
+        missing = [t for t in times if t not in weights]
+        if missing:
+            raise ValueError(f"{wfile}: no weights for t = {missing}")
+        calibrate = False
+    else:
+        weights = {t: None for t in times}
+        calibrate = True
+    if wind is not None:
+        weights = {t: w.replace(W_w=3.0) for t, w in weights.items()}
+    print(f"vega tune --design {args.design}: {len(times)} points, {args.starts} random starts, "
+          + ("calibrating the weights" if calibrate else f"weights from {wfile}"))
+    df = tune_schedule(args.mission, times, weights, wind=wind,
+                       starts=args.starts, seed=args.seed, workers=args.workers, K_baseline=Kb,
+                       calibrate=calibrate)
+    used = {float(r.t): DesignWeights.from_dict(r.weights) for r in df.itertuples()}
+    save_weights(out / "weights.json", used, meta={"design": args.design, "mission": m.name, "seed": args.seed,
+                                                   "starts": args.starts, "source": wfile or "calibrated",
+                                                   "baseline_source": getattr(base_df, "attrs", {}).get(
+                                                       "source", "vegasim.baseline"),
+                                                   "K_baseline": {f"{t:g}": [float(k) for k in Kb[t]]
+                                                                  for t in times}})
+    pts = []
+    for r in df.itertuples():
+        base = base_sched.at(operating_point(m, r.t).v_ng)
+        from dataclasses import replace
+
+        pts.append(replace(base, t=float(r.t), Kp=r.Kp, Kd=r.Kd, Kz=r.Kz, Kzd=r.Kzd,
+                           v_ng=float(operating_point(m, r.t).v_ng)))
+    sched = GainSchedule(name=f"hinfstruct-{args.design}", points=tuple(pts))
+    sched.to_csv(out / "gains.csv", extra=df[["gamma", "gamma_exact"]])
+    print(f"wrote {out / 'gains.csv'}, {out / 'weights.json'}")
+    cmp = df[["t", "Kp", "Kd", "Kz", "Kzd", "gamma_exact"]].copy()
+    for g in ("Kp", "Kd", "Kz", "Kzd"):
+        cmp[f"{g}_base"] = [Kb[t][("Kp", "Kd", "Kz", "Kzd").index(g)] for t in cmp["t"]]
+        cmp[f"err_{g}_%"] = 100 * (cmp[g] - cmp[f"{g}_base"]) / cmp[f"{g}_base"].abs()
+    cmp.to_csv(out / "comparison.csv", index=False, float_format="%.6g")
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(cmp[["t", "Kp", "Kd", "Kz", "Kzd", "gamma_exact"] + [c for c in cmp if c.startswith("err_")]]
+              .to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+    tf = 50.0 if 50.0 in used else times[len(times) // 2]
+    Kt = df.loc[df["t"] == tf, ["Kp", "Kd", "Kz", "Kzd"]].to_numpy().ravel()
+    if wind is None:
+        p = tune_plots.fig9_bode(m, tf, used[tf], Kb[tf], Kt, out / "fig9_bode.png")
+        print(f"wrote {p}")
+    else:
+        scheds = {"baseline": base_df}
+        leg = pathlib.Path(args.out).parent / "legacy" / "gains.csv"
+        if leg.is_file():
+            scheds["legacy H-inf"] = pd.read_csv(leg, comment="#")
+        for other in ("wind-moderate", "wind-severe"):
+            f = pathlib.Path(args.out).parent / other / "gains.csv"
+            if other != args.design and f.is_file():
+                scheds[other] = pd.read_csv(f, comment="#")
+        scheds[args.design] = df
+        p = tune_plots.fig12_gains(scheds, out / "fig12_gains.png")
+        print(f"wrote {p}")
+        tab = tune_plots.fig13_kzd(m, tf, Kt, out / "fig13_kzd.png")
+        tab.to_csv(out / "fig13_margins.csv", index=False, float_format="%.6g")
+        print(tab.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+        print(f"wrote {out / 'fig13_kzd.png'}")
+    return 0
+
+
+def register(sub, common) -> None:
+    """Add the ``tune`` subcommand (called by :func:`vegasim.cli.build_parser`)."""
+    sp = common(sub.add_parser("tune", help="structured H-infinity designs at the design points (Sec. 3-4.1)"))
+    sp.add_argument("--design", choices=("legacy", "wind-moderate", "wind-severe"), default="legacy")
+    sp.add_argument("--out", default=None, help="output folder (default results/tune/<design>)")
+    sp.add_argument("--weights", default=None,
+                    help="JSON of calibrated weights per point (skips the calibration; wind designs default to "
+                         f"{DEFAULT_LEGACY_WEIGHTS})")
+    sp.add_argument("--starts", type=int, default=5, help="random starts per point (default 5)")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--workers", type=int, default=2, help="parallel processes over the points (default 2)")
+    sp.add_argument("--points", type=float, nargs="*", default=None, help="subset of design times [s]")
+
+    def run(args):
+        if args.out is None:
+            args.out = f"results/tune/{args.design}"
+        return cmd_tune(args)
+
+    sp.set_defaults(func=run)

@@ -1,0 +1,158 @@
+"""Figures of the structured H-infinity designs (paper Fig. 9, 12, 13). Plotting only."""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from synthesis.weights import RAD2DEG
+
+__all__ = ["fig9_bode", "fig12_gains", "fig13_kzd"]
+
+# (output index, input index, label, output unit scale, unit)
+_FIG9_CHANNELS = (
+    (0, 0, r"$\psi_e/\psi_c$", RAD2DEG, "deg"),
+    (1, 0, r"$\psi_{INS}/\psi_c$", RAD2DEG, "deg"),
+    (2, 0, r"$z_{INS}/\psi_c$", 1.0, "m"),
+    (5, 0, r"$\beta_c/\psi_c$", RAD2DEG, "deg"),
+    (5, 1, r"$\beta_c/\dot\psi_c$", RAD2DEG, "deg"),
+    (4, 4, r"$Q\alpha/v_w$", 1e-3 * RAD2DEG, "kPa deg"),
+)
+
+
+def _mag(sys, omega):
+    r = sys(1j * omega)
+    return np.abs(np.asarray(r))
+
+
+def fig9_bode(mission, t, weights, K_base, K_tuned, path, omega=None):
+    """Closed-loop magnitudes ``|e_i/d'_j|`` (inputs scaled by ``W_in``) of baseline and tuned
+    gains with the bound ``|W_out,i^-1|``; outputs in deg, m or kPa deg per unit scaled input."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from synthesis import lft_lower
+    from synthesis.weights import diag
+    from .design import unweighted_plant
+    from .operating_point import operating_point
+
+    om = np.logspace(-3, 3, 600) if omega is None else omega
+    P = unweighted_plant(mission, t)
+    Win = diag(*weights.input_weights(), np.eye(1))
+    import control
+
+    Pin = control.series(Win, P)
+    qa = float(mission.qalpha_max(operating_point(mission, t).mach))
+    Wout = weights.output_weights(qa)
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
+    for ax, (i, j, lab, sc, unit) in zip(axes.ravel(), _FIG9_CHANNELS):
+        for K, style, name in ((K_base, "k-", "baseline"), (K_tuned, "m--", "structured H-inf")):
+            cl = lft_lower(Pin, np.asarray(K, float).reshape(1, 4), 4, 1)
+            H = cl[i, j]
+            ax.semilogx(om, 20 * np.log10(sc * _mag(H, om) + 1e-300), style, label=name)
+        wi = Wout[i]
+        inv = 1.0 / _mag(wi.ss(), om)
+        ax.semilogx(om, 20 * np.log10(sc * inv), "r-.", label=r"$|W^{-1}|$")
+        ax.set_title(lab)
+        ax.set_ylabel(f"magnitude [dB {unit}]")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel(r"$\omega$ [rad/s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Fig. 9: closed-loop channels at t = {t:g} s (inputs scaled by $W_{{in}}$)")
+    fig.tight_layout()
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig12_gains(schedules: dict, path):
+    """Gains versus time: ``schedules`` maps a label to a DataFrame with ``t, Kp, Kd, Kz, Kzd``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    units = {"Kp": "rad/rad", "Kd": "rad/(rad/s)", "Kz": "rad/m", "Kzd": "rad/(m/s)"}
+    styles = ["k-", "m--o", "g-x", "b:"]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    for ax, g in zip(axes.ravel(), ("Kp", "Kd", "Kz", "Kzd")):
+        for (lab, df), st in zip(schedules.items(), styles):
+            ax.plot(df["t"], df[g], st, label=lab, ms=4)
+        ax.set_title(g)
+        ax.set_ylabel(f"{g} [{units[g]}]")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Fig. 12: rigid-body gains versus time")
+    fig.tight_layout()
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig13_kzd(mission, t, K, path, multiples=(1.0, 1.5, 2.0, 3.0, 4.0), omega=None):
+    """Qalpha/v_w magnitude and rigid LF/HF gain margins versus ``Kzd`` multiples at ``t``.
+
+    Returns the table of margins (``multiple, Kzd, lf_gm_db, hf_gm_db``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from synthesis import lft_lower, loop_margins
+    from .design import unweighted_plant
+
+    om = np.logspace(-3, 2, 500) if omega is None else omega
+    P = unweighted_plant(mission, t)
+    K = np.asarray(K, float).ravel()
+    rows = []
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    cmap = plt.get_cmap("viridis")
+    for n, mlt in enumerate(multiples):
+        Km = K.copy()
+        Km[3] *= mlt
+        cl = lft_lower(P, Km.reshape(1, 4), 4, 1)
+        H = cl[4, 4]  # Qalpha / v_w [Pa rad per m/s]
+        a1.semilogx(om, 20 * np.log10(_mag(H, om) * RAD2DEG * 1e-3), color=cmap(n / max(1, len(multiples) - 1)),
+                    label=f"{mlt:g} x Kzd")
+        # rigid loop broken at beta_c: L = -K G_yu (u -> y)
+        Gyu = P[6:10, 9]
+        L = -(control_ss_gain(Km) * Gyu)
+        mg = loop_margins(L)
+        rows.append({"multiple": mlt, "Kzd": Km[3], "lf_gm_db": mg.lf_gm_db, "hf_gm_db": mg.hf_gm_db})
+    tab = pd.DataFrame(rows)
+    a1.set_xlabel(r"$\omega$ [rad/s]")
+    a1.set_ylabel(r"$|Q\alpha/v_w|$ [dB kPa deg/(m/s)]")
+    a1.set_title(rf"$Q\alpha$ wind response, t = {t:g} s")
+    a1.grid(True, which="both", alpha=0.3)
+    a1.legend(fontsize=8)
+    a2.plot(tab["multiple"], tab["lf_gm_db"] - tab["lf_gm_db"].iloc[0], "b-o", label="LF-GM")
+    a2.plot(tab["multiple"], tab["hf_gm_db"] - tab["hf_gm_db"].iloc[0], "r-s", label="HF-GM")
+    a2.set_xlabel("Kzd / Kzd(design)")
+    a2.set_ylabel("margin change w.r.t. the design [dB]")
+    a2.set_title("rigid gain margins versus Kzd")
+    a2.grid(True, alpha=0.3)
+    a2.legend(fontsize=8)
+    fig.suptitle("Fig. 13: effect of Kzd")
+    fig.tight_layout()
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return tab
+
+
+def control_ss_gain(K):
+    import control
+
+    return control.ss([], [], [], np.asarray(K, float).reshape(1, 4))
