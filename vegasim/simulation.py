@@ -771,7 +771,7 @@ def plot_flight(result: FlightResult, mission: Mission | None = None):
         ax.axhline(s_ * bmax, color="k", ls="--", lw=1.0, label="deflection limit" if s_ > 0 else None)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(r"$\beta$ [deg]")
-    ax.set_title("TVC deflection", fontsize="small")
+    ax.set_title(f"TVC deflection: controller {result.controller}, wind {result.wind}", fontsize="small")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="lower right")
     return f1, f2
