@@ -221,6 +221,16 @@ def test_scipy_peer_agrees(mission, sched):
         assert np.max(np.abs(x - y)) < 5e-3 * np.max(np.abs(y)), c
 
 
+def test_compiled_kernel_equals_casadi_vm(mission, sched):
+    """The code-generated C kernel and the CasADi VM evaluate the same graph."""
+    kw = dict(wind="severe", seed=7, t0=45.0, t_end=47.0, delta={"tau": 1.0, "TVC": -1.0, "omega_q": 1.0})
+    a = S.simulate(mission, sched, **kw)
+    b = S.simulate(mission, sched, backend="vm", **kw)
+    assert a.options["backend"] == "c" and b.options["backend"] == "vm"
+    cols = ["psi", "z", "z_dot", "beta", "beta_c", "q1", "q2", "Qalpha"]
+    assert np.allclose(a.history[cols].to_numpy(), b.history[cols].to_numpy(), rtol=1e-9, atol=1e-12)
+
+
 # ---------------------------------------------------------------- closed-loop behaviour
 
 def test_notch_attenuates_mode_1(mission):
@@ -310,6 +320,24 @@ def test_batch_order_seeds_errors_and_resume(mission, sched, tmp_path):
     assert isinstance(res2[5], vegasim.FlightResult) and isinstance(res2[6], vegasim.FlightResult)
     assert res2[5].metrics == res[5].metrics and res2[6].metrics == res[6].metrics
     assert res2[2].status == "error"  # failed cases are retried (and fail again)
+
+
+def test_baseline_nominal_flight_meets_table2(mission):
+    pytest.importorskip("vegasim.baseline")
+    r = vegasim.simulate(mission, "baseline", wind="synthetic-jet-12km+moderate", seed=0)
+    assert r.status == "ok" and r.controller == "baseline"
+    assert all(r.metrics[k] for k in ("z_ok", "z_dot_ok", "beta_ok", "qalpha_ok")), r.metrics
+
+
+@pytest.mark.slow
+def test_batch_on_dask_client(mission, sched):
+    distributed = pytest.importorskip("dask.distributed")
+    cases = [{"seed": i, "wind": "moderate", "t0": 40.0, "t_end": 43.0} for i in range(4)]
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cl, distributed.Client(cl) as client:
+        res = run_batch(mission, cases, controller=sched, progress=False, client=client)
+    ref = run_batch(mission, cases, controller=sched, workers=1, progress=False)
+    assert [r.metrics for r in res] == [r.metrics for r in ref]
 
 
 def test_cli_simulate(mission, sched, tmp_path, capsys):

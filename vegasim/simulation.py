@@ -56,6 +56,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import threading
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -391,23 +392,31 @@ class _CKernel:
         work.argtypes = [ctypes.POINTER(ci)] * 4
         if work(*[ctypes.byref(v) for v in sz]) != 0:  # pragma: no cover
             raise RuntimeError("casadi work query failed")
-        n_arg, n_res, n_iw, n_w = (max(v.value, 1) for v in sz)
-        self.arg = (ctypes.c_void_p * n_arg)()
-        self.res = (ctypes.c_void_p * n_res)()
-        self.iw = (ci * n_iw)()
-        self.w = (ctypes.c_double * n_w)()
+        self.n = tuple(max(v.value, 1) for v in sz)
+        if getattr(self.lib, name + "_casadi_int_size")() != ctypes.sizeof(ci):  # pragma: no cover
+            raise OSError("unexpected casadi_int size in the generated code")
         self.f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
         self.f.restype = ctypes.c_int
+        self._local = threading.local()  # ctypes releases the GIL: work buffers per thread
+
+    def _buffers(self):
+        b = getattr(self._local, "buf", None)
+        if b is None:
+            n_arg, n_res, n_iw, n_w = self.n
+            b = self._local.buf = ((ctypes.c_void_p * n_arg)(), (ctypes.c_void_p * n_res)(),
+                                   (ctypes.c_longlong * n_iw)(), (ctypes.c_double * n_w)())
+        return b
 
     def run(self, X0: np.ndarray, W: np.ndarray, c: np.ndarray, Xs: np.ndarray, O: np.ndarray, i: int) -> None:
         """Chunk ``i``: reads ``W[:, i*CHUNK:...]``, writes ``Xs``/``O`` columns (all F-ordered)."""
+        arg, res, iw, w = self._buffers()
         dbl = 8
-        self.arg[0] = X0.ctypes.data
-        self.arg[1] = W.ctypes.data + i * CHUNK * W.shape[0] * dbl
-        self.arg[2] = c.ctypes.data
-        self.res[0] = Xs.ctypes.data + i * CHUNK * Xs.shape[0] * dbl
-        self.res[1] = O.ctypes.data + i * CHUNK * O.shape[0] * dbl
-        if self.f(self.arg, self.res, self.iw, self.w, 0) != 0:  # pragma: no cover
+        arg[0] = X0.ctypes.data
+        arg[1] = W.ctypes.data + i * CHUNK * W.shape[0] * dbl
+        arg[2] = c.ctypes.data
+        res[0] = Xs.ctypes.data + i * CHUNK * Xs.shape[0] * dbl
+        res[1] = O.ctypes.data + i * CHUNK * O.shape[0] * dbl
+        if self.f(arg, res, iw, w, 0) != 0:  # pragma: no cover
             raise RuntimeError("flight kernel failed")
 
 
