@@ -21,9 +21,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
 
-from .controller import GainSchedule
 from .mission import Mission, load_mission
-from .simulation import N_SUB, FlightResult, flight_kernel, simulate
+from .simulation import N_SUB, FlightResult, flight_kernel, resolve_controller, simulate
 
 __all__ = ["run_batch", "CaseRecord", "read_records", "CASE_KEYS"]
 
@@ -50,8 +49,15 @@ class CaseRecord:
     history: None = field(default=None, repr=False)
 
 
+def _json_default(o):
+    """numpy scalars/arrays and other objects in records: numbers and lists where possible."""
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    return repr(o)
+
+
 def _case_key(case: Mapping, controller_name: str) -> str:
-    blob = json.dumps({"case": case, "controller": controller_name}, sort_keys=True, default=repr)
+    blob = json.dumps({"case": case, "controller": controller_name}, sort_keys=True, default=_json_default)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -114,7 +120,7 @@ def _record(i: int, key: str, r: FlightResult | None, err: str | None, case: dic
         return {"index": i, "key": key, "status": r.status, "t_end": r.t_end, "metrics": r.metrics,
                 "inputs": r.inputs(), "error": None}
     return {"index": i, "key": key, "status": "error", "t_end": math.nan, "metrics": {},
-            "inputs": {"case": json.loads(json.dumps(case, default=repr)), "controller": cname}, "error": err}
+            "inputs": {"case": json.loads(json.dumps(case, default=_json_default)), "controller": cname}, "error": err}
 
 
 def run_batch(mission: Mission | str, cases: Sequence[Mapping[str, Any]], controller="baseline", workers: int = 2,
@@ -147,10 +153,8 @@ def run_batch(mission: Mission | str, cases: Sequence[Mapping[str, Any]], contro
     mpath = str(m.path)
     # forked workers inherit this (with its trajectory/schedule caches): no per-worker re-computation
     _WORKER_CACHE[("m", mpath)] = m
-    if isinstance(controller, GainSchedule):
-        cname = controller.meta.get("source", controller.name)
-    else:
-        cname = str(controller)
+    # resolve once here (baseline design, CSV read): a bad controller fails the call, not each case
+    controller, cname = resolve_controller(m, controller)
     cases = [_check_case(i, c) for i, c in enumerate(cases)]
     keys = [_case_key(c, cname) for c in cases]
     results: list = [None] * len(cases)
@@ -185,7 +189,7 @@ def run_batch(mission: Mission | str, cases: Sequence[Mapping[str, Any]], contro
         for i, r, err in items:
             results[i] = r if r is not None else CaseRecord(i, "error", math.nan, {}, {"case": cases[i]}, err)
             if fh is not None:
-                fh.write(json.dumps(_record(i, keys[i], r, err, cases[i], cname)) + "\n")
+                fh.write(json.dumps(_record(i, keys[i], r, err, cases[i], cname), default=_json_default) + "\n")
                 fh.flush()
             if bar is not None:
                 bar.update(1)

@@ -36,6 +36,9 @@ Modelling choices (documented, see also :func:`simulate`):
   (Tustin; H3 and H4 prewarped at their own frequencies); the filters run in
   direct form II transposed with the time-varying coefficients. ``v_ng`` is the
   dispersed non-gravitational velocity ``v_ng,nom + int (acc - acc_nom) dt``.
+* **Mach** (for the Qalpha envelope) is the nominal Mach scaled by the dispersed speed
+  ``V/V_nom`` (sound speed of the nominal altitude at that time); wind is sampled along the
+  nominal ``h(t)`` and the dispersed ``V(t)``.
 * **Parameters** ``p(t) = p0(t) + sigma(t) delta`` (the model's own ``params``
   Function, evaluated on the control grid) vary linearly inside each period; the
   wind ``v_w`` too (sampled at the control instants along the nominal ``h, V``).
@@ -522,6 +525,9 @@ def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int,
     p = interp(p_grid)
     iv, ia = sch.names.index("V"), sch.names.index("acc")
     mach, h, V, acc0, v_ng = interp(np.stack([sch.mach, sch.h, sch.p0[:, iv], sch.p0[:, ia], sch.v_ng], axis=1)).T
+    # dispersed Mach: the nominal scaled by the dispersed speed (same sound speed at the same time)
+    mach = mach * np.divide(p[:, iv], V, out=np.ones_like(V), where=V > 0)
+    V = p[:, iv]
     if freeze_t is None:  # dispersed v_ng: the nominal plus the integral of the acceleration change
         dacc = p[:, ia] - acc0
         v_ng = v_ng + np.concatenate([[0.0], np.cumsum(0.5 * (dacc[1:] + dacc[:-1]) * T)])
@@ -738,7 +744,8 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
         t_fin = float(su.t[-1])
     metrics = _metrics(df if status == "ok" else df.iloc[:-1] if len(df) > 1 else df, m, status != "ok")
     opts = {"modes": modes, "dt": T / n_sub, "n_sub": n_sub, "t0": float(t0), "t_end": t_end, "backend": used,
-            "noise": float(noise), "freeze_t": freeze_t, "tau": su.tau, "mission": str(m.path)}
+            "noise": float(noise), "freeze_t": freeze_t, "tau": su.tau, "mission": str(m.path),
+            "x0": None if x0 is None else [float(v) for v in np.ravel(x0)], "limits": lim}
     return FlightResult(history=df, metrics=metrics, status=status, t_end=t_fin, delta=d,
                         wind=_record_wind(wind), seed=seed, controller=cname, options=opts)
 
