@@ -39,18 +39,23 @@ Modelling choices (documented, see also :func:`simulate`):
 * **Mach** (for the Qalpha envelope) is the nominal Mach scaled by the dispersed speed
   ``V/V_nom`` (sound speed of the nominal altitude at that time); wind is sampled along the
   nominal ``h(t)`` and the dispersed ``V(t)``.
-* **Parameters** ``p(t) = p0(t) + sigma(t) delta`` (the model's own ``params``
-  Function, evaluated on the control grid) vary linearly inside each period; the
-  wind ``v_w`` too (sampled at the control instants along the nominal ``h, V``).
+* **Parameters** ``p(t) = p0(t) + sigma(t) delta`` on the control grid (the affine map of
+  the model's ``params`` Function, evaluated in numpy; the tests check equality) vary
+  linearly inside each period and enter ``dynamics`` as ``p0`` with ``sigma = 0``; the wind
+  ``v_w`` (sampled at the control instants) varies linearly too.
+* **Timing.** ``beta_c,k`` is computed from the sample at ``t_k`` with no extra latency:
+  the computer, sensor and TVC latencies are all inside ``tau`` (paper Sec. 2.3).
 * **Sensor noise**: 1-sigma white noise ``0.02 deg, 0.1 deg/s, 0.01 m, 0.001 m/s``
   on ``psi_ins, psi_dot_ins, z_ins, z_dot_ins``, one sample per control period.
 
-History rows are the control instants ``t_k``; norms are taken on these samples.
+History rows are the control instants ``t_k``; norms are taken on these samples
+(``_inf`` = max |.|, ``_rms`` = root mean square over the samples, i.e. the 2-norm divided
+by sqrt(number of samples)).
 """
 from __future__ import annotations
 
-import dataclasses
 import ctypes
+import dataclasses
 import hashlib
 import math
 import os
