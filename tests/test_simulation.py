@@ -179,8 +179,9 @@ def _linear_reference(mission, sched, t_f, x0, n):
 def test_small_perturbation_matches_linear_model(mission, sched):
     """Frozen t = 50 s, psi0 = 0.05 deg, no wind/noise: nonlinear RK4 flight = linear model.
 
-    Tolerance 1 % of the peak of each signal: the nonlinearities (trigonometry, local dynamic
-    pressure, beta_dot^2) are second order, ~psi0 = 1e-3 relative; RK4 (10 ms) ~1e-4."""
+    Tolerance 0.2 % of the peak of each signal: the nonlinearities (trigonometry, local dynamic
+    pressure, beta_dot^2) are second order, relative size ~psi0 ~ 1e-3 rad; RK4 (10 ms) on the
+    actuator ~1e-3 of a step (test_delay_is_exact). Measured: 3e-5 (psi) to 4e-4 (beta)."""
     t_f, n = 50.0, 125  # 5 s
     x0 = np.zeros(8)
     x0[2] = math.radians(0.05)
@@ -190,7 +191,7 @@ def test_small_perturbation_matches_linear_model(mission, sched):
     assert len(h) == n
     for col, j in (("psi", 2), ("psi_dot", 3), ("z_dot", 1), ("beta", 8), ("q1", 4)):
         peak = np.max(np.abs(ref[:, j]))
-        err = np.max(np.abs(h[col].to_numpy() - ref[:, j])) / (0.01 * peak)
+        err = np.max(np.abs(h[col].to_numpy() - ref[:, j])) / (2e-3 * peak)
         assert err < 1.0, (col, err)
     # the response is a real closed-loop transient (not a trivially zero comparison)
     assert np.max(np.abs(ref[:, 8])) > 1e-5
