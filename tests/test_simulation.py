@@ -59,13 +59,11 @@ def test_parameters_are_the_models_params(mission):
     """p on the control grid equals the model's own params Function (p0 + sigma delta)."""
     delta = {"dTc": 0.7, "rho": -0.4, "disp_CN": 0.9, "omega_q": -0.6}
     su = S._setup(mission, S.pole_placement_schedule(mission), None, delta, 0, 2, T, 1.0, 60.0, None, 0.0, None)
-    sch = vegasim.operating_point.schedule(mission, 2) if hasattr(vegasim.operating_point, "schedule") else None
     mdl = vegasim.build_model(2)
     for k in (0, 500, 1474):
         op = vegasim.operating_point(mission, float(su.t[k]), delta)
         p = np.asarray(mdl.params(op.p0, op.sigma, op.delta)).ravel()
         assert np.allclose(su.p[k], p, rtol=1e-12, atol=1e-9)
-    del sch
 
 
 # ---------------------------------------------------------------- actuation chain
@@ -300,7 +298,7 @@ def test_batch_order_seeds_errors_and_resume(mission, sched, tmp_path):
     cases.insert(2, {"t0": 40.0, "t_end": 44.0, "delta": {"rho": 7.0}})          # invalid: error
     cases.insert(4, {"t0": 40.0, "t_end": 60.0, "x0": [0, 0, 0.3, 0, 0, 0, 0, 0]})  # diverges
     out = tmp_path / "camp"
-    res = run_batch(mission, cases, controller=_unstable(sched) if False else sched, workers=2, progress=False,
+    res = run_batch(mission, cases, controller=sched, workers=2, progress=False,
                     out=out, chunk=1)
     assert len(res) == len(cases)
     assert res[2].status == "error" and "rho" in res[2].error

@@ -16,10 +16,9 @@ import multiprocessing as mp
 import os
 import pathlib
 import sys
-import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 from .mission import Mission, load_mission
 from .simulation import N_SUB, FlightResult, flight_kernel, resolve_controller, simulate
@@ -104,10 +103,7 @@ def _worker_run(mission_path: str, controller, cases: list[tuple[int, dict]], ke
     out = []
     for i, case in cases:
         try:
-            r = simulate(m, controller, **case)
-            if not keep_history:
-                r = FlightResult(history=None, metrics=r.metrics, status=r.status, t_end=r.t_end, delta=r.delta,
-                                 wind=r.wind, seed=r.seed, controller=r.controller, options=r.options)
+            r = simulate(m, controller, _history=keep_history, **case)
             out.append((i, r, None))
         except Exception as exc:  # recorded, never stops the batch
             msg = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__

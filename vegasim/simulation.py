@@ -110,8 +110,9 @@ class FlightResult:
 
     Attributes
     ----------
-    history : pandas.DataFrame
-        One row per control instant (SI units, radians): ``t, mach, h, Q, V, v_ng, alpha,
+    history : pandas.DataFrame or None
+        None for :func:`~vegasim.batch.run_batch` results without ``keep_history``. One row per
+        control instant (SI units, radians): ``t, mach, h, Q, V, v_ng, alpha,
         Qalpha, qalpha_max, beta, beta_dot, beta_c, beta_u`` (delayed command at the actuator),
         ``psi, psi_dot, z, z_dot, q1.., q1_dot..``, ``psi_e, psi_dot_e, z_e, z_dot_e``
         (true INS errors, measured minus reference), ``psi_e_meas`` .. (with noise, what the
@@ -655,14 +656,16 @@ def _run_scipy(su: _Setup, modes: int, T: float, rtol: float, atol: float, limit
 # Public entry point
 # ----------------------------------------------------------------------------------------------
 
-def _metrics(hist: pd.DataFrame, m: Mission, diverged: bool) -> dict:
+def _metrics(hist: Mapping[str, np.ndarray], m: Mission, diverged: bool) -> dict:
+    """Metrics from history columns (arrays); see :class:`FlightResult`."""
     out = {}
     for c in ("Qalpha", "beta", "psi_e", "z", "z_dot"):
-        v = hist[c].to_numpy()
+        v = np.asarray(hist[c])
         out[f"{c}_inf"] = float(np.max(np.abs(v))) if v.size else math.nan
         out[f"{c}_rms"] = float(np.sqrt(np.mean(v**2))) if v.size else math.nan
-    env = hist["qalpha_max"].to_numpy()
-    out["qalpha_margin"] = float(np.min((env - np.abs(hist["Qalpha"].to_numpy())) / env)) if env.size else math.nan
+    env = np.asarray(hist["qalpha_max"])
+    qa = np.abs(np.asarray(hist["Qalpha"]))
+    out["qalpha_margin"] = float(np.min((env - qa) / env)) if env.size else math.nan
     ok = not diverged
     out["z_ok"] = bool(ok and out["z_inf"] < m.value("requirements", "z_max"))
     out["z_dot_ok"] = bool(ok and out["z_dot_inf"] < m.value("requirements", "z_dot_max"))
@@ -685,7 +688,7 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
              seed: int | None = 0, modes: int = 2, dt: float | None = None, t_end: float | None = None, *,
              t0: float = T_START, backend: str = "auto", noise: float = 1.0, freeze_t: float | None = None,
              x0=None, rtol: float = 1e-7, atol: float = 1e-10,
-             limits: Mapping[str, float] | None = None) -> FlightResult:
+             limits: Mapping[str, float] | None = None, _history: bool = True) -> FlightResult:
     """One closed-loop flight of the nonlinear yaw-plane model.
 
     Parameters
@@ -737,17 +740,15 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
         hist[name] = Os[:, 1 + i]
         hist[name + "_meas"] = Os[:, 8 + i]
     hist["v_w"] = su.v_w[:nrow]
-    df = pd.DataFrame(hist)
     j = _diverged_index(Xs[:, :nx], modes, lim)
-    status = "ok"
+    status, keep, t_fin = "ok", nrow, float(su.t[-1])
     if j is not None or nrow < len(su.t) - 1:
         status = "diverged"
         j = nrow - 1 if j is None else j
-        df = df.iloc[:j + 1].copy()
-        t_fin = float(su.t[j])
-    else:
-        t_fin = float(su.t[-1])
-    metrics = _metrics(df if status == "ok" else df.iloc[:-1] if len(df) > 1 else df, m, status != "ok")
+        keep, t_fin = j + 1, float(su.t[j])
+    n_m = keep if status == "ok" else max(keep - 1, 1)  # metrics without the first bad sample
+    metrics = _metrics({k: v[:n_m] for k, v in hist.items()}, m, status != "ok")
+    df = pd.DataFrame({k: v[:keep] for k, v in hist.items()}) if _history else None
     opts = {"modes": modes, "dt": T / n_sub, "n_sub": n_sub, "t0": float(t0), "t_end": t_end, "backend": used,
             "noise": float(noise), "freeze_t": freeze_t, "tau": su.tau, "mission": str(m.path),
             "x0": None if x0 is None else [float(v) for v in np.ravel(x0)], "limits": lim}
