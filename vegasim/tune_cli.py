@@ -101,12 +101,15 @@ def cmd_tune(args) -> int:
                        starts=args.starts, seed=args.seed, workers=args.workers, K_baseline=Kb,
                        calibrate=calibrate)
     used = {float(r.t): DesignWeights.from_dict(r.weights) for r in df.itertuples()}
+    rel = {f"{r.t:g}": float(np.max(np.abs((np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) - Kb[r.t]) / np.abs(Kb[r.t]))))
+           for r in df.itertuples()}
     save_weights(out / "weights.json", used, meta={"design": args.design, "mission": m.name, "seed": args.seed,
                                                    "starts": args.starts, "source": wfile or "calibrated",
                                                    "baseline_source": getattr(base_df, "attrs", {}).get(
                                                        "source", "vegasim.baseline"),
                                                    "K_baseline": {f"{t:g}": [float(k) for k in Kb[t]]
-                                                                  for t in times}})
+                                                                  for t in times},
+                                                   "max_rel_error": rel})
     pts = []
     for r in df.itertuples():
         base = base_sched.at(operating_point(m, r.t).v_ng)

@@ -1,0 +1,122 @@
+"""Benchmark: structured H-infinity tuning of the real VEGA design problem (Fig. 7-8).
+
+Run as a script (not a timed test)::
+
+    python benchmarks/bench_tune.py [--weights results/tune/legacy/weights.json]
+
+1. one design point (t = 50 s), 5 random starts, certified (target <= 2 s);
+2. the 9-point schedule on 2 worker processes (target <= 20 s);
+3. the Python peer at t = 50 s: scipy Nelder-Mead on the exact norm (``control.linfnorm``,
+   ``+inf`` for unstable closed loops) from the same random starts (target: hinfstruct 10x faster,
+   gamma no worse).
+
+Weights: the stored calibrated legacy weights if given/found, else the Table 3 guideline
+weights built from the baseline (or, if :mod:`vegasim.baseline` is missing, from the public PD
+formula, marked in the output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+import warnings
+
+import control
+import numpy as np
+from scipy.optimize import minimize
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import vegasim  # noqa: E402
+from synthesis import lft_lower  # noqa: E402
+from vegasim.design import K_SCALE, DesignWeights, design_plant, load_weights, tune_point  # noqa: E402
+from vegasim.tune_cli import tune_schedule  # noqa: E402
+
+
+def _baseline_gains(m):
+    try:
+        from vegasim.baseline import baseline_gains
+
+        df = baseline_gains(m)
+        return {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in df.itertuples()}, "vegasim.baseline"
+    except ModuleNotFoundError:
+        out = {}
+        for t in m.design_points:
+            op = vegasim.operating_point(m, t)
+            a5 = vegasim.linearise(m, t, modes=0).A[3, 3]
+            out[float(t)] = np.array([(op.a6 + 6.25) / (-op.k1), (4.0 + a5) / (-op.k1), -1e-3, -4e-3])
+        return out, "TEMPORARY public-PD stand-in"
+
+
+def nelder_mead_peer(P, K0s):
+    scale = K_SCALE.ravel()
+
+    def f(x):
+        K = (x * scale).reshape(1, 4)
+        cl = lft_lower(P, K, 4, 1)
+        if np.max(np.linalg.eigvals(cl.A).real) >= 0:
+            return np.inf
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return float(control.linfnorm(cl)[0])
+
+    out = []
+    for K0 in K0s:
+        with np.errstate(invalid="ignore"):
+            res = minimize(f, np.ravel(K0) / scale, method="Nelder-Mead",
+                           options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 4000, "maxfev": 8000})
+        out.append(((res.x * scale), float(res.fun), int(res.nfev)))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--weights", default=str(ROOT / "results/tune/legacy/weights.json"))
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args()
+    m = vegasim.load_mission("vv05-like")
+    Kb, src = _baseline_gains(m)
+    wpath = pathlib.Path(a.weights)
+    if wpath.is_file():
+        W = load_weights(wpath)
+        wsrc = str(wpath)
+    else:
+        W = {t: DesignWeights.from_guidelines(*k) for t, k in Kb.items()}
+        wsrc = f"Table 3 guidelines from the {src} baseline"
+    print(f"weights: {wsrc}")
+    t = 50.0
+    tune_point(m, t, W[t], starts=1, seed=123)  # warm-up (IPOPT loading) not timed
+    t0 = time.perf_counter()
+    tp = tune_point(m, t, W[t], starts=5, seed=0)
+    t_one = time.perf_counter() - t0
+    print("\n== one point, t = 50 s, 5 random starts (hinfstruct, certified) ==")
+    print(tp.result.to_pandas()[["gamma", "gamma_grid", "iterations", "time", "refinements", "certified",
+                                  "status"]].to_string())
+    print(f"K = {np.round(tp.K, 6)}, gamma exact = {tp.gamma:.6f}, time {t_one:.2f} s (target <= 2 s)")
+
+    t0 = time.perf_counter()
+    df = tune_schedule("vv05-like", m.design_points, W, starts=5, seed=0, workers=a.workers, progress=False)
+    t_sched = time.perf_counter() - t0
+    print(f"\n== 9-point schedule, {a.workers} workers: {t_sched:.2f} s (target <= 20 s) ==")
+    print(df[["t", "Kp", "Kd", "Kz", "Kzd", "gamma_exact"]].to_string(index=False, float_format=lambda x: f"{x:.5g}"))
+
+    P = design_plant(m, t, W[t])
+    for label, K0s in (("random starts", [r.K0 for r in tp.result.starts]),
+                       ("stabilised starts", [r.K_stab for r in tp.result.starts])):
+        t0 = time.perf_counter()
+        peer = nelder_mead_peer(P, K0s)
+        t_nm = time.perf_counter() - t0
+        g_nm = min(p[1] for p in peer)
+        print(f"\n== Nelder-Mead on control.linfnorm from the same {label} ==")
+        for k, (K, g, nf) in enumerate(peer):
+            print(f"  start {k}: gamma {g:.6f}, nfev {nf}, K {np.round(K, 6)}")
+        print(f"  best gamma {g_nm:.6f}, time {t_nm:.2f} s")
+        print(f"  ratios: time NM/hinfstruct = {t_nm / t_one:.1f}x (target >= 10x), "
+              f"gamma hinfstruct/NM = {tp.gamma / g_nm:.6f} (target <= 1)")
+
+
+if __name__ == "__main__":
+    main()
