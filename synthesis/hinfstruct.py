@@ -592,6 +592,27 @@ class HinfstructResult:
 # --------------------------------------------------------------------------------------------
 
 
+def _refinement_frequencies(peaks, grid: np.ndarray) -> np.ndarray:
+    """Frequencies to add to the grid for the exact peaks ``peaks`` (rad/s).
+
+    A peak at ``omega = inf`` (the closed-loop feedthrough, ``sigma_max(D_cl)``) adds
+    ``inf`` itself: the open-loop response there is ``D``, evaluated exactly. A peak at
+    ``omega = 0`` extends the grid a decade downwards (``omega = 0`` itself is singular for
+    open-loop plants with integrators, such as a launcher's drift).
+    """
+    out = []
+    for w in peaks:
+        if np.isnan(w):
+            continue
+        if np.isinf(w):
+            out.append(np.inf)
+        elif w <= 0:
+            out.append(float(np.min(grid[grid > 0])) / 10.0)
+        else:
+            out.append(float(w))
+    return np.asarray(out, float)
+
+
 def _exact_worst(plants, K, nmeas, ncon) -> tuple[float, float, list[float]]:
     """Exact worst-plant norm, its peak frequency and the peak frequency of every plant."""
     worst, wpk, peaks = -np.inf, np.nan, []
@@ -669,7 +690,8 @@ def hinfstruct(
         Seed of the random starts (reproducible).
     omega : array_like, optional
         Initial frequency grid (rad/s). Default :func:`default_grid` (about 120 points between
-        ``1e-2 min|pole|`` and ``1e2 max|pole|``). Certification frequencies are appended.
+        ``1e-2 min|pole|`` and ``1e2 max|pole|``). Certification frequencies are appended
+        (``np.inf`` for a feedthrough peak: the response there is ``D``).
     K_fixed : array_like or (mask, values), optional
         Fixed entries. Either an array shaped ``(ncon, nmeas)`` with ``NaN`` at the free entries
         and the fixed values elsewhere, or a tuple ``(mask, values)`` with ``mask`` True at the
@@ -716,8 +738,8 @@ def hinfstruct(
     st = _structure(ncon, nmeas, K_fixed, K_bounds, K_scale)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     grid = default_grid(plants) if omega is None else np.asarray(omega, float).ravel()
-    if grid.size == 0 or np.any(~np.isfinite(grid)) or np.any(grid <= 0):
-        raise ValueError("omega must be a non-empty array of positive finite frequencies")
+    if grid.size == 0 or np.any(np.isnan(grid)) or np.any(grid <= 0):
+        raise ValueError("omega must be a non-empty array of positive frequencies (np.inf allowed)")
     grid = np.unique(grid)
     eps = float(stability_margin)
 
@@ -768,8 +790,7 @@ def hinfstruct(
             if certified or refinements >= max_refine or not stable:
                 break
             # add the exact peak of every plant not resolved by the grid, then re-solve
-            new_w = np.array([w for w in peaks if np.isfinite(w) and w > 0])
-            new_w = np.setdiff1d(new_w, grid)
+            new_w = np.setdiff1d(_refinement_frequencies(peaks, grid), grid)
             if new_w.size == 0:
                 break
             grid = np.unique(np.concatenate([grid, new_w]))
