@@ -313,12 +313,16 @@ def tune_point(mission: Mission, t: float, weights: DesignWeights | None = None,
 # Legacy recovery: automatic weight calibration
 # --------------------------------------------------------------------------------------------
 
-#: DesignWeights fields adjusted by the calibration (log space), one per gain:
-#: ``h_u`` caps Kp, ``W_psidc`` penalises Kd, ``z_max`` pulls Kz (Table 3: ``z_ins/psi_c = Kp/Kz``
-#: at DC), ``W_zdc`` penalises Kzd.
-CAL_PARAMS = ("h_u", "W_psidc", "z_max", "W_zdc")
-#: sign of d log|K_i| / d log p_i (initial slope magnitude 1)
-_CAL_SIGN = np.array([1.0, -1.0, -1.0, -1.0])
+#: DesignWeights fields adjusted by the calibration (log space). Chosen from the measured
+#: elasticities d log|K| / d log w at t = 50 s (``benchmarks/bench_tune.py`` prints them):
+#: ``h_u`` scales all gains, ``W_psidc`` trades Kp against Kd, ``S_max`` moves the attitude
+#: gains, ``z_max`` the drift gains and ``z_dot_max`` Kzd alone. The command weights
+#: ``W_zc, W_zdc`` have no effect at the optimum (their channels are inactive) and are kept
+#: at the Table 3 guidelines.
+CAL_PARAMS = ("h_u", "W_psidc", "S_max", "z_max", "z_dot_max")
+#: weight of the regularisation that keeps the (under-determined: 5 weights, 4 gains)
+#: calibration near the Table 3 guideline weights, per unit of log weight
+CAL_REGULARISATION = 1e-3
 
 
 @dataclass(frozen=True)
@@ -340,17 +344,20 @@ class CalibrationResult:
 
 
 def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], weights0: DesignWeights | None = None,
-                    starts: int = 5, seed: int = 0, cal_starts: int = 2, max_nfev: int = 20,
-                    tol: float = 1e-2, wind: str | None = None) -> CalibrationResult:
+                    starts: int = 5, seed: int = 0, cal_starts: int = 2, max_nfev: int = 60,
+                    tol: float = 1e-2, wind: str | None = None, hinf_tol: float = 1e-4) -> CalibrationResult:
     """Calibrate the :data:`CAL_PARAMS` weights so that tuning recovers ``K_baseline``.
 
-    Outer loop: ``scipy.optimize.least_squares`` (trust-region reflective, forward differences
-    in log parameters, each parameter within a factor 30 of its start) on the relative mismatch
-    ``(K(w) - K_b)/|K_b|``. Inner loop: :func:`tune_point` from ``cal_starts`` random starts
-    with a fixed ``seed`` (so ``K(w)`` is a deterministic map). The best iterate is re-tuned
-    from ``starts`` random starts and that result is returned. The baseline enters only the
-    weights, never the starting gains. Starts from the Table 3 guidelines unless ``weights0``.
-    The mismatch reached is reported honestly in ``rel_error`` (no guarantee of ``tol``).
+    The paper fine-tuned its weights by hand; this automates it. Outer loop:
+    ``scipy.optimize.least_squares`` (trust-region reflective, finite differences in log
+    weights, each weight within a factor 30 of its guideline value) on the relative gain
+    mismatch ``(K(w) - K_b)/|K_b|``, plus a small regularisation towards the guideline
+    weights (:data:`CAL_REGULARISATION`). Inner loop: :func:`tune_point` from ``cal_starts``
+    random starts with a fixed ``seed``, certified to ``hinf_tol`` (a tight certification makes
+    ``K(w)`` smooth enough for finite differences). It stops as soon as the mismatch is below
+    ``tol/2``. The best weights are then re-tuned from ``starts`` random starts (the
+    baseline enters only the weights, never the starting gains) and that result is returned:
+    ``rel_error`` is the mismatch of *that* tuning, reported whatever it is.
     """
     from scipy.optimize import least_squares
 
@@ -364,34 +371,39 @@ def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], wei
         return w0.replace(**dict(zip(CAL_PARAMS, (float(v) for v in np.exp(x)))))
 
     def resid(x):
-        key = tuple(np.round(x, 10))
+        key = tuple(np.round(x, 12))
         if key not in cache:
-            tp = tune_point(mission, t, weights_of(x), wind=wind, starts=cal_starts, seed=seed)
-            r = (tp.K - Kb) / np.abs(Kb)
-            cache[key] = (r, tp)
-            hist.append((weights_of(x).to_dict(), tp.K.tolist(), float(tp.gamma), float(np.max(np.abs(r)))))
-        return cache[key][0]
+            try:
+                tp = tune_point(mission, t, weights_of(x), wind=wind, starts=cal_starts, seed=seed, tol=hinf_tol)
+                r = (tp.K - Kb) / np.abs(Kb)
+                g = float(tp.gamma)
+            except ValueError:  # e.g. S_max pushed below 1
+                r, g = np.full(4, 10.0), np.inf
+            cache[key] = r
+            hist.append((weights_of(x).to_dict(), (Kb * (1 + 0 * r)).tolist() if not np.isfinite(g) else
+                         (Kb + r * np.abs(Kb)).tolist(), g, float(np.max(np.abs(r)))))
+        return cache[key]
 
-    if np.max(np.abs(resid(x0))) > tol / 2:
-        lo, hi = x0 - np.log(30.0), x0 + np.log(30.0)
+    class _Done(Exception):
+        pass
 
-        class _Done(Exception):
-            pass
+    def f(x):
+        r = resid(x)
+        if np.max(np.abs(r)) < tol / 2:
+            raise _Done
+        return np.concatenate([r, CAL_REGULARISATION * (x - x0)])
 
-        def f(x):
-            r = resid(x)
-            if np.max(np.abs(r)) < tol / 2:
-                raise _Done
-            return r
-
-        try:
-            least_squares(f, x0, bounds=(lo, hi), method="trf", diff_step=0.05, max_nfev=max_nfev,
-                          xtol=1e-6, ftol=1e-8, gtol=1e-8)
-        except _Done:
-            pass
-    key = min(cache, key=lambda k: np.max(np.abs(cache[k][0])))
+    lo, hi = x0 - np.log(30.0), x0 + np.log(30.0)
+    lo[CAL_PARAMS.index("S_max")] = max(lo[CAL_PARAMS.index("S_max")], np.log(1.05))
+    x_start = np.clip(x0, lo + 1e-9, hi - 1e-9)
+    try:
+        least_squares(f, x_start, bounds=(lo, hi), method="trf", diff_step=0.02, max_nfev=max_nfev,
+                      xtol=1e-8, ftol=1e-10, gtol=1e-10)
+    except _Done:
+        pass
+    key = min(cache, key=lambda k: np.max(np.abs(cache[k])))
     w = weights_of(np.array(key))
-    tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed)
+    tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed, tol=hinf_tol)
     return CalibrationResult(float(t), w, tp.K, Kb, tp.gamma, (tp.K - Kb) / np.abs(Kb), len(cache) + 1,
                              tuple(hist))
 
