@@ -180,6 +180,11 @@ def run_batch(mission: Mission | str, cases: Sequence[Mapping[str, Any]], contro
 
         bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc="flights", unit="run", file=sys.stderr)
     fh = open(jpath, "a") if jpath is not None else None
+    if fh is not None and jpath.stat().st_size > 0:
+        with open(jpath, "rb") as chk:
+            chk.seek(-1, 2)
+            if chk.read(1) != b"\n":  # a line cut by a crash: close it, so the next record is whole
+                fh.write("\n")
 
     def collect(items):
         for i, r, err in items:

@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_figures)
 
     # --- further subcommands register below (simulate, margins, tune, ...) ---
-    for mod in ("margins_cli", "simulate_cli", "tune_cli"):
+    for mod in ("margins_cli", "simulate_cli", "campaign_cli", "tune_cli"):
         try:
             module = __import__(f"vegasim.{mod}", fromlist=["register"])
         except ModuleNotFoundError as exc:
