@@ -31,14 +31,17 @@ def cmd_campaign(args) -> int:
     from .campaign import compare, records_frame, run_campaign
 
     if args.compare:
+        paths = [pathlib.Path(d) for d in args.compare]
+        names = [p.name for p in paths]
+        if len(set(names)) < len(names):  # e.g. baseline/jet and tuned/jet: keep the parent folder
+            names = [f"{p.parent.name}/{p.name}" for p in paths]
         frames = {}
-        for d in args.compare:
-            p = pathlib.Path(d)
+        for name, p in zip(names, paths):
             recs = read_records(p)
             if not recs:
                 raise ValueError(f"{p}: no campaign records (runs.jsonl) found")
-            frames[p.name] = records_frame(recs)
-        ref = pathlib.Path(args.compare[0]).name
+            frames[name] = records_frame(recs)
+        ref = names[0]
         table = compare(frames, reference=ref)
         print(f"indicator means normalised by campaign '{ref}' (below 1: better)")
         print(table.to_string(float_format=lambda x: f"{x:.3f}"))
