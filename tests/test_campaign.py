@@ -45,3 +45,18 @@ def test_campaign_records_resume_and_refuse_mixing(mission, tmp_path):
     assert summ.attrs["ok"] == 6
     cmp = compare({"a": c1.records, "b": c1.records}, reference="a")
     np.testing.assert_allclose(cmp.to_numpy(), 1.0)
+
+
+def test_cli_campaign_and_compare(tmp_path, capsys):
+    from vegasim.cli import main
+
+    a, b = tmp_path / "base" / "jet", tmp_path / "other" / "jet"
+    assert main(["campaign", "--runs", "4", "--wind", "moderate", "--workers", "1", "--out", str(a)]) == 0
+    assert main(["campaign", "--runs", "4", "--wind", "moderate", "--seed", "5", "--workers", "1",
+                 "--out", str(b)]) == 0
+    assert (a / "summary.csv").is_file() and len((a / "runs.jsonl").read_text().splitlines()) == 4
+    capsys.readouterr()
+    assert main(["campaign", "--compare", str(a), str(b)]) == 0
+    out = capsys.readouterr().out
+    assert "base/jet" in out and "other/jet" in out
+    assert main(["campaign", "--compare", str(tmp_path / "nothing")]) == 2
