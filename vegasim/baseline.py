@@ -52,7 +52,7 @@ is a pole-zero cancellation of a 0.5 %-damped mode, hence dropped.
 Per-point parameters
 --------------------
 ``w``, ``zeta``, ``lp_ratio``, ``lp_zeta`` are scheduled per design point (:data:`RULE_TABLE`). They
-were found by :func:`tune_point` (Nelder-Mead on a margin-violation cost with slack: 7 dB LF-GM,
+were found by :func:`search_rule` (Nelder-Mead on a margin-violation cost with slack: 7 dB LF-GM,
 115 ms DM, -7 dB HF-GM, -4 dB GMf, 55 ms DMf) starting from one common set, and are frozen here so
 that :func:`baseline_schedule` is deterministic and fast. Times outside the table use the common
 set :data:`COMMON_RULE`. The margins actually achieved are checked by ``tests/test_baseline.py`` and
@@ -71,7 +71,7 @@ from .mission import Mission
 from .operating_point import OperatingPoint, operating_point
 
 __all__ = ["BaselineRule", "COMMON_RULE", "RULE_TABLE", "pd_gains", "drift_gains", "design_point",
-           "baseline_schedule", "baseline_gains", "tune_point"]
+           "baseline_schedule", "baseline_gains", "search_rule"]
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class BaselineRule:
 #: common rule (the single parameter set the per-point search started from)
 COMMON_RULE = BaselineRule()
 
-#: per-design-point ``(w, zeta, lp_ratio, lp_zeta)`` from :func:`tune_point`, mission vv05-like
+#: per-design-point ``(w, zeta, lp_ratio, lp_zeta)`` from :func:`search_rule`, mission vv05-like
 RULE_TABLE: dict[float, tuple[float, float, float, float]] = {
     5.0: (1.59268, 0.60420, 1.08883, 0.63156),
     20.0: (1.69580, 0.56670, 1.15933, 0.59125),
@@ -185,7 +185,7 @@ def _cost(mission: Mission, t: float, rule: BaselineRule) -> float:
     return c + (0.0 if is_stable(mission, t, pt) else 5.0)
 
 
-def tune_point(mission: Mission, t: float, start: BaselineRule | None = None, maxfev: int = 70
+def search_rule(mission: Mission, t: float, start: BaselineRule | None = None, maxfev: int = 70
                ) -> tuple[BaselineRule, float]:
     """Search ``(w, zeta, lp_ratio, lp_zeta)`` at ``t`` (Nelder-Mead on the margin-violation cost of
     the module docstring, from ``start``); returns the rule and its cost (0 = all slacked bounds met).
