@@ -1,4 +1,4 @@
-"""vegasim: a CasADi yaw-plane launcher model, its VEGA-like mission and nominal ascent.
+"""vegasim: a CasADi yaw-plane launcher model, its VEGA-like mission, simulator and designs.
 
 Public API (SI units and radians throughout)::
 
@@ -6,6 +6,10 @@ Public API (SI units and radians throughout)::
     nominal_trajectory(mission) -> pandas.DataFrame
     operating_point(mission, t, delta=None) -> OperatingPoint
     linearise(mission, t, delta=None, modes=2) -> control.StateSpace
+    baseline_gains(mission) -> pandas.DataFrame (t, Kp, Kd, Kz, Kzd); baseline_schedule(mission)
+    simulate(mission, controller="baseline", wind=None, delta=None, seed=0) -> FlightResult
+    run_batch(mission, cases, controller="baseline", workers=2) -> list of results
+    run_campaign(mission, out, n=500, wind=...) -> Campaign
 """
 from .mission import FLAGS, Mission, MissionError, load_mission
 from .trajectory import ascent_events, nominal_trajectory
@@ -13,10 +17,12 @@ from .operating_point import OperatingPoint, operating_point
 from .linearise import linearise, trim
 from .model import build_model
 from .uncertainty import rigid_sigma_levels
+from .baseline import baseline_gains, baseline_schedule
 from .simulation import FlightResult, simulate
 from .batch import run_batch
+from .campaign import run_campaign
 
 __all__ = ["FLAGS", "Mission", "MissionError", "load_mission", "nominal_trajectory", "ascent_events",
            "OperatingPoint", "operating_point", "linearise", "trim", "build_model", "rigid_sigma_levels",
-           "simulate", "run_batch", "FlightResult"]
+           "baseline_gains", "baseline_schedule", "simulate", "run_batch", "FlightResult", "run_campaign"]
 __version__ = "0.1.0"
