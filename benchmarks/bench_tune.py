@@ -2,7 +2,7 @@
 
 Run as a script (not a timed test)::
 
-    python benchmarks/bench_tune.py [--weights results/tune/legacy/weights.json]
+    python benchmarks/bench_tune.py [--weights results/tune/legacy/weights.json] | tee results/tune/bench_tune.log
 
 1. one design point (t = 50 s), 5 random starts, certified (target <= 2 s);
 2. the 9-point schedule on 2 worker processes (target <= 20 s);
@@ -103,7 +103,13 @@ def main() -> None:
     print(f"\n== 9-point schedule, {a.workers} workers: {t_sched:.2f} s (target <= 20 s) ==")
     print(df[["t", "Kp", "Kd", "Kz", "Kzd", "gamma_exact"]].to_string(index=False, float_format=lambda x: f"{x:.5g}"))
 
+    errs = {float(r.t): np.max(np.abs((np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) - Kb[float(r.t)]) / np.abs(Kb[float(r.t)])))
+            for r in df.itertuples()}
+    print(f"max relative gain error vs the {src} baseline: "
+          + ", ".join(f"t={k:g}: {100 * v:.2f} %" for k, v in errs.items()))
+
     P = design_plant(m, t, W[t])
+    summary = []
     for label, K0s in (("random starts", [r.K0 for r in tp.result.starts]),
                        ("stabilised starts", [r.K_stab for r in tp.result.starts])):
         t0 = time.perf_counter()
@@ -116,6 +122,17 @@ def main() -> None:
         print(f"  best gamma {g_nm:.6f}, time {t_nm:.2f} s")
         print(f"  ratios: time NM/hinfstruct = {t_nm / t_one:.1f}x (target >= 10x), "
               f"gamma hinfstruct/NM = {tp.gamma / g_nm:.6f} (target <= 1)")
+        summary.append((label, t_nm, g_nm))
+
+    print("\n== summary ==")
+    print(f"one point, 5 starts, certified: {t_one:.2f} s (target <= 2 s: {'met' if t_one <= 2 else 'MISSED'})")
+    print(f"9-point schedule, {a.workers} workers: {t_sched:.2f} s (target <= 20 s: "
+          f"{'met' if t_sched <= 20 else 'MISSED'})")
+    for label, t_nm, g_nm in summary:
+        r_t, r_g = t_nm / t_one, tp.gamma / g_nm
+        print(f"peer NM ({label}): {t_nm:.2f} s, best gamma {g_nm:.6f}; time ratio {r_t:.1f}x "
+              f"(target >= 10x: {'met' if r_t >= 10 else 'MISSED'}), gamma ratio {r_g:.6f} "
+              f"(target <= 1: {'met' if r_g <= 1 + 1e-6 else 'MISSED'})")
 
 
 if __name__ == "__main__":

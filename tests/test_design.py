@@ -187,23 +187,56 @@ def test_structured_not_below_full_order(m, tuned50):
     assert gfull <= tuned50.gamma * (1 + 1e-6)
 
 
-@pytest.mark.skipif(not LEGACY_WEIGHTS.is_file(), reason="no stored calibrated weights")
-def test_legacy_recovery_t50_stored_weights(m):
-    """Tuning with the stored calibrated weights recovers the baseline used for the calibration.
+def _baseline(m):
+    from vegasim.baseline import baseline_gains
 
-    The recorded mismatch is asserted to be reproduced (and within 1 % where it was reached)."""
+    return {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in baseline_gains(m).itertuples()}
+
+
+needs_weights = pytest.mark.skipif(not LEGACY_WEIGHTS.is_file(), reason="no stored calibrated weights")
+
+
+@needs_weights
+def test_stored_baseline_is_current(m):
+    """The baseline the stored weights were calibrated against is ``baseline_gains(m)`` (a
+    changed baseline must be noticed: recalibrate with ``vega tune --design legacy``)."""
     doc = json.loads(LEGACY_WEIGHTS.read_text())
-    w = load_weights(LEGACY_WEIGHTS)[50.0]
-    Kb = np.array(doc["meta"]["K_baseline"]["50"])
-    tp = tune_point(m, 50.0, w, starts=5, seed=0)
+    Kb = _baseline(m)
+    stored = {float(t): np.array(k) for t, k in doc["meta"]["K_baseline"].items()}
+    assert sorted(stored) == sorted(Kb)
+    for t in Kb:
+        np.testing.assert_allclose(stored[t], Kb[t], rtol=1e-10, err_msg=f"t = {t:g} s")
+    for t, w in load_weights(LEGACY_WEIGHTS).items():
+        assert w.S_max > 1 and all(v > 0 for k, v in w.to_dict().items() if isinstance(v, float) and k != "h_psi_db"), t
+
+
+@needs_weights
+@pytest.mark.parametrize("t", [50.0, 60.0])
+def test_legacy_recovery_stored_weights(m, t):
+    """Tuning with the stored calibrated weights from 5 random starts (seed 0, never the baseline
+    gains) recovers the real baseline ``vegasim.baseline.baseline_gains`` within 1 % per gain."""
+    w = load_weights(LEGACY_WEIGHTS)[t]
+    Kb = _baseline(m)[t]
+    tp = tune_point(m, t, w, starts=5, seed=0)
     err = np.abs(tp.K - Kb) / np.abs(Kb)
-    ok = doc["meta"].get("max_rel_error", {}).get("50", 0.01)
-    assert np.max(err) <= max(0.01, 1.05 * ok), err
+    assert np.max(err) < 0.01, err
+    assert tp.result.to_pandas()["certified"].any()
+
+
+@needs_weights
+def test_weight_elasticities_h_u(m):
+    """``h_u`` (the HF bound of ``W_u^-1``) scales every gain up at t = 50 s."""
+    from vegasim.design import weight_elasticities
+
+    e = weight_elasticities(m, 50.0, load_weights(LEGACY_WEIGHTS)[50.0], params=("h_u",), starts=1)
+    assert list(e.columns) == ["Kp", "Kd", "Kz", "Kzd"] and list(e.index) == ["h_u"]
+    assert (e.loc["h_u"] > 0.2).all(), e
 
 
 @pytest.mark.slow
 def test_calibration_t50(m):
     from vegasim.design import calibrate_point
 
-    c = calibrate_point(m, 50.0, standin_gains(m, 50.0))
-    assert c.max_rel_error < 0.5  # honest: 1 % is not always reached (see report)
+    c = calibrate_point(m, 50.0, _baseline(m)[50.0])
+    assert c.max_rel_error < 0.01, c.rel_error
+    assert c.weights.S_max > 1

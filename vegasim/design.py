@@ -60,7 +60,8 @@ from .operating_point import operating_point
 
 __all__ = ["DesignWeights", "design_plant", "unweighted_plant", "tune_point", "TunePoint",
            "DISTURBANCES", "ERRORS", "MEASUREMENTS", "GAINS", "K_SCALE", "K_BOUNDS",
-           "calibrate_point", "CalibrationResult", "save_weights", "load_weights", "WIND_LEVELS"]
+           "calibrate_point", "calibrate_schedule", "CalibrationResult", "save_weights", "load_weights",
+           "WIND_LEVELS", "weight_elasticities", "refine_gauss_newton", "GN_PARAMS", "CAL_PARAMS", "CAL_EXTRA_PARAMS", "ELASTICITY_PARAMS"]
 
 DISTURBANCES = ("psi_c", "psi_dot_c", "z_c", "z_dot_c", "v_w", "psi_n", "psi_dot_n", "z_n", "z_dot_n")
 ERRORS = ("psi_e", "psi_ins", "z_ins", "z_dot_ins", "Qalpha", "beta_c")
@@ -291,6 +292,11 @@ def _grid(P: control.StateSpace) -> np.ndarray:
     return np.logspace(-3, 3, 100)
 
 
+#: certification tolerance of :func:`tune_point` (gridded vs exact norm): the calibration is done
+#: at this tolerance, and a looser one (1e-3) moves the tuned gains by up to 1.5 % at t = 30-80 s
+TUNE_TOL = 1e-4
+
+
 def tune_point(mission: Mission, t: float, weights: DesignWeights | None = None, wind: str | None = None,
                starts: int = 5, seed: int = 0, omega: np.ndarray | None = None, **kw) -> TunePoint:
     """Structured H-infinity tuning of ``K = [Kp, Kd, Kz, Kzd]`` at one design time.
@@ -302,6 +308,7 @@ def tune_point(mission: Mission, t: float, weights: DesignWeights | None = None,
     w = weights if weights is not None else DesignWeights()
     P = design_plant(mission, t, w, wind)
     om = _grid(P) if omega is None else omega
+    kw.setdefault("tol", TUNE_TOL)
     kw.setdefault("K_scale", K_SCALE)
     kw.setdefault("K_bounds", K_BOUNDS)
     res = hinfstruct(P, 4, 1, starts=starts, seed=seed, omega=om, **kw)
@@ -323,6 +330,11 @@ CAL_PARAMS = ("h_u", "W_psidc", "S_max", "z_max", "z_dot_max")
 #: weight of the regularisation that keeps the (under-determined: 5 weights, 4 gains)
 #: calibration near the Table 3 guideline weights, per unit of log weight
 CAL_REGULARISATION = 1e-3
+#: parameters added when the :data:`CAL_PARAMS` calibration stalls above its tolerance (second
+#: stage of :func:`calibrate_point`): they move the gains at the hard points (t = 5 s)
+CAL_EXTRA_PARAMS = ("W_psic", "W_w", "qalpha_max")
+#: every parameter :func:`weight_elasticities` measures by default
+ELASTICITY_PARAMS = CAL_PARAMS + CAL_EXTRA_PARAMS + ("W_zc", "W_zdc", "w_u", "w_psi")
 
 
 @dataclass(frozen=True)
@@ -344,68 +356,236 @@ class CalibrationResult:
 
 
 def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], weights0: DesignWeights | None = None,
-                    starts: int = 5, seed: int = 0, cal_starts: int = 2, max_nfev: int = 60,
-                    tol: float = 1e-2, wind: str | None = None, hinf_tol: float = 1e-4) -> CalibrationResult:
+                    starts: int = 5, seed: int = 0, cal_starts: int = 2, max_nfev: int = 25,
+                    tol: float = 1e-2, wind: str | None = None, hinf_tol: float = 1e-4,
+                    params: Sequence[str] = CAL_PARAMS, extra_params: Sequence[str] = CAL_EXTRA_PARAMS,
+                    max_nfev_extra: int = 15) -> CalibrationResult:
     """Calibrate the :data:`CAL_PARAMS` weights so that tuning recovers ``K_baseline``.
 
     The paper fine-tuned its weights by hand; this automates it. Outer loop:
-    ``scipy.optimize.least_squares`` (trust-region reflective, finite differences in log
-    weights, each weight within a factor 30 of its guideline value) on the relative gain
-    mismatch ``(K(w) - K_b)/|K_b|``, plus a small regularisation towards the guideline
-    weights (:data:`CAL_REGULARISATION`). Inner loop: :func:`tune_point` from ``cal_starts``
-    random starts with a fixed ``seed``, certified to ``hinf_tol`` (a tight certification makes
-    ``K(w)`` smooth enough for finite differences). It stops as soon as the mismatch is below
-    ``tol/2``. The best weights are then re-tuned from ``starts`` random starts (the
-    baseline enters only the weights, never the starting gains) and that result is returned:
-    ``rel_error`` is the mismatch of *that* tuning, reported whatever it is.
+    ``scipy.optimize.least_squares`` (trust-region reflective, i.e. a bounded Gauss-Newton with
+    the finite-difference Jacobian of the elasticities, in log weights, each weight within a
+    factor 30 of its starting value, ``S_max >= 1.05``) on the relative gain mismatch
+    ``(K(w) - K_b)/|K_b|``, plus a small regularisation towards the starting weights
+    (:data:`CAL_REGULARISATION`). ``weights0`` (default: the Table 3 guideline weights) is the
+    start: pass the calibrated weights of the neighbouring point for a continuation along ``t``
+    (:func:`calibrate_schedule`). If the mismatch is still above ``tol/2`` the calibration
+    continues from the best weights with ``params + extra_params`` (second stage, at most
+    ``max_nfev_extra`` Gauss-Newton steps; each step costs ``len(params) + 1`` tunings for the
+    finite-difference Jacobian); if it still stalls (the trust region stalls on the kinks of
+    ``K(w)`` at t = 20-40 s and 80-90 s), :func:`refine_gauss_newton` finishes it. Inner loop: :func:`tune_point` from ``cal_starts`` random
+    starts with a fixed ``seed``, certified to ``hinf_tol`` (a tight certification makes ``K(w)``
+    smooth enough for finite differences). The best weights are then re-tuned from ``starts``
+    random starts (the baseline enters only the weights, never the starting gains) and that result
+    is returned (default certification tolerance of :func:`tune_point`, so that the stored weights
+    reproduce it): ``rel_error`` is the mismatch of *that* tuning, reported whatever it is.
     """
     from scipy.optimize import least_squares
 
     Kb = np.asarray(K_baseline, float).ravel()
     w0 = weights0 if weights0 is not None else DesignWeights.from_guidelines(*Kb)
-    x0 = np.log([getattr(w0, p) for p in CAL_PARAMS])
     cache: dict = {}
     hist: list = []
 
-    def weights_of(x):
-        return w0.replace(**dict(zip(CAL_PARAMS, (float(v) for v in np.exp(x)))))
-
-    def resid(x):
-        key = tuple(np.round(x, 12))
+    def resid(w: DesignWeights):
+        key = json.dumps(w.to_dict(), sort_keys=True)
         if key not in cache:
             try:
-                tp = tune_point(mission, t, weights_of(x), wind=wind, starts=cal_starts, seed=seed, tol=hinf_tol)
+                tp = tune_point(mission, t, w, wind=wind, starts=cal_starts, seed=seed, tol=hinf_tol)
                 r = (tp.K - Kb) / np.abs(Kb)
                 g = float(tp.gamma)
             except ValueError:  # e.g. S_max pushed below 1
                 r, g = np.full(4, 10.0), np.inf
-            cache[key] = r
-            hist.append((weights_of(x).to_dict(), (Kb * (1 + 0 * r)).tolist() if not np.isfinite(g) else
-                         (Kb + r * np.abs(Kb)).tolist(), g, float(np.max(np.abs(r)))))
-        return cache[key]
+            cache[key] = (w, r)
+            hist.append((w.to_dict(), (Kb + r * np.abs(Kb)).tolist() if np.isfinite(g) else None, g,
+                         float(np.max(np.abs(r)))))
+        return cache[key][1]
 
     class _Done(Exception):
         pass
 
-    def f(x):
-        r = resid(x)
-        if np.max(np.abs(r)) < tol / 2:
-            raise _Done
-        return np.concatenate([r, CAL_REGULARISATION * (x - x0)])
+    def stage(wstart: DesignWeights, names: Sequence[str], nfev: int) -> None:
+        names = tuple(names)
+        x0 = np.log([_param_value(mission, t, wstart, p) for p in names])
 
-    lo, hi = x0 - np.log(30.0), x0 + np.log(30.0)
-    lo[CAL_PARAMS.index("S_max")] = max(lo[CAL_PARAMS.index("S_max")], np.log(1.05))
-    x_start = np.clip(x0, lo + 1e-9, hi - 1e-9)
-    try:
-        least_squares(f, x_start, bounds=(lo, hi), method="trf", diff_step=0.02, max_nfev=max_nfev,
-                      xtol=1e-8, ftol=1e-10, gtol=1e-10)
-    except _Done:
-        pass
-    key = min(cache, key=lambda k: np.max(np.abs(cache[k])))
-    w = weights_of(np.array(key))
-    tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed, tol=hinf_tol)
-    return CalibrationResult(float(t), w, tp.K, Kb, tp.gamma, (tp.K - Kb) / np.abs(Kb), len(cache) + 1,
+        def weights_of(x):
+            return wstart.replace(**dict(zip(names, (float(v) for v in np.exp(x)))))
+
+        def f(x):
+            r = resid(weights_of(x))
+            if np.max(np.abs(r)) < tol / 2:
+                raise _Done
+            return np.concatenate([r, CAL_REGULARISATION * (x - x0)])
+
+        lo, hi = x0 - np.log(30.0), x0 + np.log(30.0)
+        if "S_max" in names:
+            k = names.index("S_max")
+            lo[k] = max(lo[k], np.log(1.05))
+            hi[k] = max(hi[k], lo[k] + 1.0)
+        x_start = np.clip(x0, lo + 1e-9, hi - 1e-9)
+        try:
+            least_squares(f, x_start, bounds=(lo, hi), method="trf", diff_step=0.02, max_nfev=nfev,
+                          xtol=1e-8, ftol=1e-10, gtol=1e-10)
+        except _Done:
+            pass
+
+    def best() -> DesignWeights:
+        return min(cache.values(), key=lambda wr: np.max(np.abs(wr[1])))[0]
+
+    stage(w0, params, max_nfev)
+    wb = best()
+    extra = tuple(p for p in extra_params if p not in params)
+    if extra and np.max(np.abs(resid(wb))) >= tol / 2:
+        stage(wb, tuple(params) + extra, max_nfev_extra)
+        wb = best()
+    if np.max(np.abs(resid(wb))) >= tol / 2:  # third stage: Gauss-Newton on the measured elasticities
+        wb, _, n_gn = refine_gauss_newton(mission, t, Kb, wb, tol=tol, starts=cal_starts, seed=seed,
+                                          hinf_tol=hinf_tol, wind=wind)
+        cache[json.dumps(wb.to_dict(), sort_keys=True)] = (wb, resid(wb))
+        hist.append(("gauss-newton", n_gn))
+    tp = tune_point(mission, t, wb, wind=wind, starts=starts, seed=seed)
+    return CalibrationResult(float(t), wb, tp.K, Kb, tp.gamma, (tp.K - Kb) / np.abs(Kb), len(cache) + 1,
                              tuple(hist))
+
+
+def _calibrate_chain(args):
+    mission_name, times, Kb, w0, kw, progress = args
+    import time
+
+    import vegasim
+
+    m = vegasim.load_mission(mission_name)
+    out = []
+    w = None if w0 is None else DesignWeights.from_dict(w0)
+    for t in times:
+        t0 = time.perf_counter()
+        c = calibrate_point(m, t, Kb[t], weights0=w, **kw)
+        if progress:
+            print(f"  calibrated t = {t:g} s: max rel. gain error {100 * c.max_rel_error:.2f} %, "
+                  f"{c.n_tunings} tunings, {time.perf_counter() - t0:.0f} s", flush=True)
+        out.append(c)
+        w = c.weights
+    return out
+
+
+def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: dict, anchor: float = 50.0,
+                       workers: int = 2, weights0: DesignWeights | None = None, progress: bool = True,
+                       **kw) -> dict:
+    """Continuation along ``t``: calibrate ``anchor`` first (from ``weights0`` or the Table 3
+    guidelines), then outwards, each point warm-started from its neighbour's calibrated weights.
+    The two branches (``t > anchor`` and ``t < anchor``) run in parallel when ``workers >= 2``.
+    Returns ``{t: CalibrationResult}``; ``kw`` goes to :func:`calibrate_point`."""
+    import vegasim
+
+    times = sorted(float(t) for t in times)
+    Kb = {float(t): np.asarray(K_baseline[float(t)], float) for t in times}
+    if anchor not in times:
+        anchor = times[len(times) // 2]
+    m = vegasim.load_mission(mission_name)
+    c0 = _calibrate_chain((mission_name, [anchor], Kb, None if weights0 is None else weights0.to_dict(), kw,
+                           progress))[0]
+    res = {anchor: c0}
+    up = [t for t in times if t > anchor]
+    down = [t for t in reversed(times) if t < anchor]
+    jobs = [(mission_name, br, Kb, c0.weights.to_dict(), kw, progress) for br in (up, down) if br]
+    if workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as ex:
+            outs = list(ex.map(_calibrate_chain, jobs))
+    else:
+        outs = [_calibrate_chain(j) for j in jobs]
+    for o in outs:
+        for c in o:
+            res[c.t] = c
+    return dict(sorted(res.items()))
+
+
+def _param_value(mission: Mission, t: float, w: DesignWeights, name: str) -> float:
+    v = getattr(w, name)
+    if v is None:  # qalpha_max: the mission envelope at the point's Mach
+        v = float(mission.qalpha_max(operating_point(mission, t).mach))
+    return float(v)
+
+
+def weight_elasticities(mission: Mission, t: float, weights: DesignWeights,
+                        params: Sequence[str] | None = None, step: float = 0.05, starts: int = 2,
+                        seed: int = 0, hinf_tol: float = 1e-4, wind: str | None = None) -> pd.DataFrame:
+    """Measured elasticities ``d log|K_j| / d log w_i`` of the tuned gains at ``t``.
+
+    Central differences in log weight (``w exp(+-step)``), each side tuned by :func:`tune_point`
+    from ``starts`` random starts with a fixed ``seed``, certified to ``hinf_tol``. Returns a
+    DataFrame indexed by parameter with columns :data:`GAINS` (0 = the weight does not move the
+    gain at the optimum). ``params`` defaults to :data:`ELASTICITY_PARAMS`.
+    """
+    params = tuple(ELASTICITY_PARAMS if params is None else params)
+    rows = {}
+    for p in params:
+        v = _param_value(mission, t, weights, p)
+        lk = []
+        for sgn in (1.0, -1.0):
+            tp = tune_point(mission, t, weights.replace(**{p: v * math.exp(sgn * step)}), wind=wind,
+                            starts=starts, seed=seed, tol=hinf_tol)
+            lk.append(np.log(np.abs(tp.K)))
+        rows[p] = (lk[0] - lk[1]) / (2 * step)
+    return pd.DataFrame.from_dict(rows, orient="index", columns=list(GAINS))
+
+
+#: parameters of the Gauss-Newton refinement (:func:`refine_gauss_newton`)
+GN_PARAMS = ("h_u", "W_psidc", "W_psic", "S_max", "z_max", "z_dot_max")
+
+
+def refine_gauss_newton(mission: Mission, t: float, K_baseline: Sequence[float], weights: DesignWeights,
+                        params: Sequence[str] = GN_PARAMS, iters: int = 8, tol: float = 1e-2,
+                        starts: int = 2, seed: int = 0, hinf_tol: float = 1e-4, max_step: float = 0.5,
+                        wind: str | None = None) -> tuple[DesignWeights, np.ndarray, int]:
+    """Gauss-Newton on the log weights with the Jacobian of the measured elasticities
+    (:func:`weight_elasticities`, central differences, measured once, then Broyden updates).
+
+    Minimum-norm steps ``dx = -J^+ r`` on ``r = log|K(w)| - log|K_b|`` (each step at most
+    ``max_step`` in log weight, halved until the max relative error decreases; ``S_max >= 1.05``).
+    Stops below ``tol/2``. Returns ``(weights, rel_error, tunings)`` of the best point found (with
+    ``starts`` random starts, seed ``seed``). A refinement for the points where the trust-region
+    calibration of :func:`calibrate_point` stalls."""
+    Kb = np.asarray(K_baseline, float).ravel()
+    params = tuple(params)
+    n = [0]
+
+    def ev(w):
+        n[0] += 1
+        tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed, tol=hinf_tol)
+        return np.log(np.abs(tp.K)) - np.log(np.abs(Kb)), (tp.K - Kb) / np.abs(Kb)
+
+    def move(w, dx):
+        new = {}
+        for p, d in zip(params, dx):
+            v = _param_value(mission, t, w, p) * math.exp(d)
+            new[p] = max(v, 1.05) if p == "S_max" else v
+        return w.replace(**new)
+
+    J = weight_elasticities(mission, t, weights, params=params, starts=starts, seed=seed, hinf_tol=hinf_tol,
+                            wind=wind).to_numpy().T  # 4 x len(params)
+    n[0] += 2 * len(params)
+    w = weights
+    r, e = ev(w)
+    for _ in range(iters):
+        if np.max(np.abs(e)) < tol / 2:
+            break
+        dx = -np.linalg.pinv(J, rcond=1e-3) @ r
+        if np.max(np.abs(dx)) > max_step:
+            dx *= max_step / np.max(np.abs(dx))
+        for _half in range(3):
+            w1 = move(w, dx)
+            r1, e1 = ev(w1)
+            if np.max(np.abs(e1)) < np.max(np.abs(e)):
+                break
+            dx = dx / 2
+        else:
+            break
+        dr = r1 - r
+        J = J + np.outer(dr - J @ dx, dx) / float(dx @ dx)  # Broyden
+        w, r, e = w1, r1, e1
+    return w, e, n[0]
 
 
 def save_weights(path, weights: dict[float, DesignWeights], meta: dict | None = None) -> None:

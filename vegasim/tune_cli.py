@@ -101,7 +101,21 @@ def cmd_tune(args) -> int:
     if wind is not None:
         weights = {t: w.replace(W_w=3.0) for t, w in weights.items()}
     print(f"vega tune --design {args.design}: {len(times)} points, {args.starts} random starts, "
-          + ("calibrating the weights" if calibrate else f"weights from {wfile}"))
+          + ("calibrating the weights (continuation from t = 50 s outwards)" if calibrate
+             else f"weights from {wfile}"))
+    cal = None
+    if calibrate:
+        import time
+
+        from .design import calibrate_schedule
+
+        t0 = time.perf_counter()
+        cal = calibrate_schedule(args.mission, times, Kb, anchor=50.0, workers=args.workers,
+                                 starts=args.starts, seed=args.seed)
+        weights = {t: c.weights for t, c in cal.items()}
+        print(f"calibration: {time.perf_counter() - t0:.0f} s, "
+              + ", ".join(f"t={t:g}: {c.n_tunings} tunings" for t, c in cal.items()))
+        calibrate = False  # final tuning below: the calibrated weights, random starts, seed
     df = tune_schedule(args.mission, times, weights, wind=wind,
                        starts=args.starts, seed=args.seed, workers=args.workers, K_baseline=Kb,
                        calibrate=calibrate)
@@ -109,12 +123,15 @@ def cmd_tune(args) -> int:
     rel = {f"{r.t:g}": float(np.max(np.abs((np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) - Kb[r.t]) / np.abs(Kb[r.t]))))
            for r in df.itertuples()}
     save_weights(out / "weights.json", used, meta={"design": args.design, "mission": m.name, "seed": args.seed,
-                                                   "starts": args.starts, "source": wfile or "calibrated",
+                                                   "starts": args.starts, "source": wfile or "calibrated (vegasim.design.calibrate_schedule)",
                                                    "baseline_source": getattr(base_df, "attrs", {}).get(
                                                        "source", "vegasim.baseline"),
                                                    "K_baseline": {f"{t:g}": [float(k) for k in Kb[t]]
                                                                   for t in times},
-                                                   "max_rel_error": rel})
+                                                   "max_rel_error": rel,
+                                                   **({"calibration_tunings": {f"{t:g}": c.n_tunings
+                                                                               for t, c in cal.items()}}
+                                                      if cal else {})})
     pts = []
     for r in df.itertuples():
         base = base_sched.at(operating_point(m, r.t).v_ng)
@@ -150,7 +167,7 @@ def cmd_tune(args) -> int:
         scheds[args.design] = df
         p = tune_plots.fig12_gains(scheds, out / "fig12_gains.png")
         print(f"wrote {p}")
-        tab = tune_plots.fig13_kzd(m, tf, Kt, out / "fig13_kzd.png")
+        tab = tune_plots.fig13_kzd(m, tf, Kt, out / "fig13_kzd.png", label=args.design)
         tab.to_csv(out / "fig13_margins.csv", index=False, float_format="%.6g")
         print(tab.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
         print(f"wrote {out / 'fig13_kzd.png'}")

@@ -99,7 +99,7 @@ def fig12_gains(schedules: dict, path):
     return path
 
 
-def fig13_kzd(mission, t, K, path, multiples=(1.0, 1.5, 2.0, 3.0, 4.0), omega=None):
+def fig13_kzd(mission, t, K, path, multiples=(1.0, 1.5, 2.0, 3.0, 4.0), omega=None, label=None):
     """Qalpha/v_w magnitude and rigid LF/HF gain margins versus ``Kzd`` multiples at ``t``.
 
     Returns the table of margins (``multiple, Kzd, lf_gm_db, hf_gm_db``)."""
@@ -136,14 +136,14 @@ def fig13_kzd(mission, t, K, path, multiples=(1.0, 1.5, 2.0, 3.0, 4.0), omega=No
     a1.set_title(rf"$Q\alpha$ wind response, t = {t:g} s")
     a1.grid(True, which="both", alpha=0.3)
     a1.legend(fontsize=8)
-    a2.plot(tab["multiple"], tab["lf_gm_db"] - tab["lf_gm_db"].iloc[0], "b-o", label="LF-GM")
-    a2.plot(tab["multiple"], tab["hf_gm_db"] - tab["hf_gm_db"].iloc[0], "r-s", label="HF-GM")
-    a2.set_xlabel("Kzd / Kzd(design)")
-    a2.set_ylabel("margin change w.r.t. the design [dB]")
+    a2.plot(tab["multiple"], np.abs(tab["lf_gm_db"]), "b-o", label="LF-GM (gain increase)")
+    a2.plot(tab["multiple"], np.abs(tab["hf_gm_db"]), "r-s", label="|HF-GM| (gain reduction)")
+    a2.set_xlabel(f"Kzd / Kzd(design), Kzd(design) = {K[3]:.3g} rad/(m/s)")
+    a2.set_ylabel("rigid gain margin [dB]")
     a2.set_title("rigid gain margins versus Kzd")
     a2.grid(True, alpha=0.3)
     a2.legend(fontsize=8)
-    fig.suptitle("Fig. 13: effect of Kzd")
+    fig.suptitle("Fig. 13: effect of Kzd" + (f" ({label} design)" if label else ""))
     fig.tight_layout()
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
