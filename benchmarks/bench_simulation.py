@@ -13,8 +13,7 @@ Run as a script (a few minutes; the peer dominates)::
 
     python benchmarks/bench_simulation.py [--flights 400] [--peer 2] [--workers 2]
 
-The controller is the baseline schedule when :mod:`vegasim.baseline` exists, else the
-pole-placement reference schedule of :func:`vegasim.simulation.pole_placement_schedule`.
+The controller is the baseline schedule (:func:`vegasim.baseline_schedule`).
 CPU time (``time.process_time``) is reported next to wall time because the machine may be
 shared; the per-core ratio uses CPU time.
 """
@@ -36,12 +35,9 @@ METRIC_KEYS = [f"{s}_{n}" for s in ("Qalpha", "beta", "psi_e", "z", "z_dot") for
 
 
 def controller(m):
-    try:
-        from vegasim.baseline import baseline_schedule
+    from vegasim.baseline import baseline_schedule
 
-        return baseline_schedule(m), "baseline"
-    except ModuleNotFoundError:
-        return S.pole_placement_schedule(m), "pole-placement (baseline module not available)"
+    return baseline_schedule(m), "baseline"
 
 
 def dispersed_cases(n: int, seed: int = 2026) -> list[dict]:

@@ -11,8 +11,7 @@ Run as a script (not a timed test)::
    gamma no worse).
 
 Weights: the stored calibrated legacy weights if given/found, else the Table 3 guideline
-weights built from the baseline (or, if :mod:`vegasim.baseline` is missing, from the public PD
-formula, marked in the output).
+weights built from the baseline gains (:func:`vegasim.baseline_gains`).
 """
 
 from __future__ import annotations
@@ -37,18 +36,8 @@ from vegasim.tune_cli import tune_schedule  # noqa: E402
 
 
 def _baseline_gains(m):
-    try:
-        from vegasim.baseline import baseline_gains
-
-        df = baseline_gains(m)
-        return {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in df.itertuples()}, "vegasim.baseline"
-    except ModuleNotFoundError:
-        out = {}
-        for t in m.design_points:
-            op = vegasim.operating_point(m, t)
-            a5 = vegasim.linearise(m, t, modes=0).A[3, 3]
-            out[float(t)] = np.array([(op.a6 + 6.25) / (-op.k1), (4.0 + a5) / (-op.k1), -1e-3, -4e-3])
-        return out, "TEMPORARY public-PD stand-in"
+    df = vegasim.baseline_gains(m)
+    return {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in df.itertuples()}, "vegasim.baseline"
 
 
 def nelder_mead_peer(P, K0s):

@@ -26,11 +26,10 @@ def m():
     return vegasim.load_mission("vv05-like")
 
 
-def standin_gains(m, t, w=2.5, zeta=0.8):
-    """TEMPORARY stand-in baseline (public PD formula) until vegasim.baseline lands."""
-    op = vegasim.operating_point(m, t)
-    a5 = vegasim.linearise(m, t, modes=0).A[3, 3]
-    return np.array([(op.a6 + w**2) / (-op.k1), (2 * zeta * w + a5) / (-op.k1), -1e-3, -4e-3])
+def standin_gains(m, t):
+    """Some stabilising gains for the structural checks (asymptotes hold for any): the baseline's."""
+    g = vegasim.baseline_gains(m).set_index("t").loc[float(t)]
+    return np.array([g.Kp, g.Kd, g.Kz, g.Kzd])
 
 
 def _resp(sys, w):

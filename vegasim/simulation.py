@@ -179,13 +179,8 @@ def pole_placement_schedule(mission: Mission, w: float = 2.5, zeta: float = 0.7,
 
 
 def _baseline(mission: Mission) -> GainSchedule:
-    try:
-        from .baseline import baseline_schedule  # lazy: a separate module
-    except ModuleNotFoundError as exc:
-        if exc.name != "vegasim.baseline":
-            raise
-        raise ValueError("controller 'baseline': vegasim.baseline is not available; pass a GainSchedule "
-                         "or a CSV with all filter columns") from None
+    from .baseline import baseline_schedule  # imported on use: the simulator does not need it otherwise
+
     return baseline_schedule(mission)
 
 

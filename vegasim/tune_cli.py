@@ -21,13 +21,8 @@ DEFAULT_LEGACY_WEIGHTS = pathlib.Path("results/tune/legacy/weights.json")
 
 
 def _baseline(m):
-    """Baseline gains DataFrame and schedule (lazy import: :mod:`vegasim.baseline`)."""
-    try:
-        from .baseline import baseline_gains, baseline_schedule
-    except ModuleNotFoundError as exc:
-        if exc.name != "vegasim.baseline":
-            raise
-        raise ValueError("vegasim.baseline is not available: the legacy recovery needs the baseline gains") from None
+    """Baseline gains DataFrame and schedule (:mod:`vegasim.baseline`)."""
+    from .baseline import baseline_gains, baseline_schedule
 
     return baseline_gains(m), baseline_schedule(m)
 
