@@ -94,7 +94,6 @@ def build_plant() -> DesignPoint:
     for k in range(4):  # y_k = measured - command + noise
         D[5 + k, k] = -1.0
         D[5 + k, 5 + k] = 1.0
-    G = control.ss(A, B, C, D)
     # constant weights (model-notes sec. 6, simplified)
     W_in = np.diag([1 * DEG, 1 * DEG, 3.0, 1.0, 10.0, 0.02 * DEG, 0.1 * DEG, 0.01, 0.001, 1.0])
     qa_max = Q * 5 * DEG

@@ -31,7 +31,6 @@ multi-start reduces, but does not remove, the risk of a poor local minimum.
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Sequence
 

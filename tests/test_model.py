@@ -98,7 +98,6 @@ def test_jacobians_match_finite_differences(mission, t):
     """Central differences of the nonlinear dynamics, away from the trim as well."""
     op = vegasim.operating_point(mission, t, {"dTc": 0.3, "psi_ins": -0.4})
     mdl = build_model(2)
-    rng = np.random.default_rng(1)
     x = np.array([3.0, 1.5, 0.05, 0.02, 0.5, -0.3, 2.0, 1.0])
     u = np.array([0.03, 0.1, 0.5, 5.0])
     for xx, uu in ((np.zeros(8), np.zeros(4)), (x, u)):

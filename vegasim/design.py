@@ -475,13 +475,11 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
     guidelines), then outwards, each point warm-started from its neighbour's calibrated weights.
     The two branches (``t > anchor`` and ``t < anchor``) run in parallel when ``workers >= 2``.
     Returns ``{t: CalibrationResult}``; ``kw`` goes to :func:`calibrate_point`."""
-    import vegasim
 
     times = sorted(float(t) for t in times)
     Kb = {float(t): np.asarray(K_baseline[float(t)], float) for t in times}
     if anchor not in times:
         anchor = times[len(times) // 2]
-    m = vegasim.load_mission(mission_name)
     c0 = _calibrate_chain((mission_name, [anchor], Kb, None if weights0 is None else weights0.to_dict(), kw,
                            progress))[0]
     res = {anchor: c0}

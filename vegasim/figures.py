@@ -6,7 +6,6 @@ Plotting only: the numbers come from :mod:`vegasim.trajectory`,
 """
 from __future__ import annotations
 
-import math
 import pathlib
 
 import numpy as np

@@ -9,7 +9,6 @@ non-physical value (negative mass, NaN, time not increasing) raises
 """
 from __future__ import annotations
 
-import dataclasses
 import fnmatch
 import math
 import pathlib

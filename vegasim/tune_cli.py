@@ -69,7 +69,7 @@ def tune_schedule(mission_name: str, times, weights: dict, wind=None, starts=5, 
 
 def cmd_tune(args) -> int:
     import vegasim
-    from .controller import ControllerPoint, GainSchedule
+    from .controller import GainSchedule
     from .design import DesignWeights, load_weights, save_weights
     from .operating_point import operating_point
     from . import tune_plots
