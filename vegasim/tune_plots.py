@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import pathlib
 
+import matplotlib
 import numpy as np
+from matplotlib.figure import Figure
 
 from synthesis.weights import RAD2DEG
 
@@ -21,6 +23,14 @@ _FIG9_CHANNELS = (
 )
 
 
+def _save(fig: Figure, path) -> pathlib.Path:
+    fig.tight_layout()
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
+
+
 def _mag(sys, omega):
     r = sys(1j * omega)
     return np.abs(np.asarray(r))
@@ -29,10 +39,6 @@ def _mag(sys, omega):
 def fig9_bode(mission, t, weights, K_base, K_tuned, path, omega=None):
     """Closed-loop magnitudes ``|e_i/d'_j|`` (inputs scaled by ``W_in``) of baseline and tuned
     gains with the bound ``|W_out,i^-1|``; outputs in deg, m or kPa deg per unit scaled input."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     from synthesis import lft_lower
     from synthesis.weights import diag
@@ -47,7 +53,8 @@ def fig9_bode(mission, t, weights, K_base, K_tuned, path, omega=None):
     Pin = control.series(Win, P)
     qa = float(mission.qalpha_max(operating_point(mission, t).mach))
     Wout = weights.output_weights(qa)
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
+    fig = Figure(figsize=(12, 6.5))
+    axes = fig.subplots(2, 3, sharex=True)
     for ax, (i, j, lab, sc, unit) in zip(axes.ravel(), _FIG9_CHANNELS):
         for K, style, name in ((K_base, "k-", "baseline"), (K_tuned, "m--", "structured H-inf")):
             cl = lft_lower(Pin, np.asarray(K, float).reshape(1, 4), 4, 1)
@@ -63,24 +70,16 @@ def fig9_bode(mission, t, weights, K_base, K_tuned, path, omega=None):
         ax.set_xlabel(r"$\omega$ [rad/s]")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"Fig. 9: closed-loop channels at t = {t:g} s (inputs scaled by $W_{{in}}$)")
-    fig.tight_layout()
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def fig12_gains(schedules: dict, path):
     """Gains versus time: ``schedules`` maps a label to a DataFrame with ``t, Kp, Kd, Kz, Kzd``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     units = {"Kp": "rad/rad", "Kd": "rad/(rad/s)", "Kz": "rad/m", "Kzd": "rad/(m/s)"}
     styles = ["k-", "m--o", "g-x", "b:"]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    fig = Figure(figsize=(10, 6.5))
+    axes = fig.subplots(2, 2, sharex=True)
     for ax, g in zip(axes.ravel(), ("Kp", "Kd", "Kz", "Kzd")):
         for (lab, df), st in zip(schedules.items(), styles):
             ax.plot(df["t"], df[g], st, label=lab, ms=4)
@@ -91,22 +90,13 @@ def fig12_gains(schedules: dict, path):
         ax.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Fig. 12: rigid-body gains versus time")
-    fig.tight_layout()
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def fig13_kzd(mission, t, K, path, multiples=(1.0, 1.5, 2.0, 3.0, 4.0), omega=None, label=None):
     """Qalpha/v_w magnitude and rigid LF/HF gain margins versus ``Kzd`` multiples at ``t``.
 
     Returns the table of margins (``multiple, Kzd, lf_gm_db, hf_gm_db``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import pandas as pd
 
     from synthesis import lft_lower, loop_margins
@@ -116,8 +106,9 @@ def fig13_kzd(mission, t, K, path, multiples=(1.0, 1.5, 2.0, 3.0, 4.0), omega=No
     P = unweighted_plant(mission, t)
     K = np.asarray(K, float).ravel()
     rows = []
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    cmap = plt.get_cmap("viridis")
+    fig = Figure(figsize=(11, 4.2))
+    a1, a2 = fig.subplots(1, 2)
+    cmap = matplotlib.colormaps["viridis"]
     for n, mlt in enumerate(multiples):
         Km = K.copy()
         Km[3] *= mlt
@@ -144,11 +135,7 @@ def fig13_kzd(mission, t, K, path, multiples=(1.0, 1.5, 2.0, 3.0, 4.0), omega=No
     a2.grid(True, alpha=0.3)
     a2.legend(fontsize=8)
     fig.suptitle("Fig. 13: effect of Kzd" + (f" ({label} design)" if label else ""))
-    fig.tight_layout()
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
     return tab
 
 
