@@ -17,16 +17,19 @@ positive ``Kp`` stabilises the attitude with ``k1 < 0``.
 
 from __future__ import annotations
 
+import pathlib
+import sys
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import control
-from scipy.optimize import minimize
 
 from synthesis.hinfstruct import hinfstruct, lft_lower
 from synthesis.norms import hinf_norm
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _peers import nelder_mead_exact_norm  # noqa: E402
 
 DEG = np.pi / 180.0
 
@@ -105,24 +108,7 @@ def build_plant() -> DesignPoint:
 
 def nelder_mead_peer(dp: DesignPoint, K0s: list[np.ndarray]):
     """Nelder-Mead on the exact norm (``control.linfnorm``) in scaled variables, same starts."""
-    scale = dp.K_scale.ravel()
-
-    def f(x):
-        K = (x * scale).reshape(dp.K_scale.shape)
-        cl = lft_lower(dp.P, K, dp.nmeas, dp.ncon)
-        if np.max(np.linalg.eigvals(cl.A).real) >= 0:
-            return np.inf
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return float(control.linfnorm(cl)[0])
-
-    out = []
-    for K0 in K0s:
-        with np.errstate(invalid="ignore"):  # inf - inf in the simplex test from unstable starts
-            res = minimize(f, K0.ravel() / scale, method="Nelder-Mead",
-                           options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 4000, "maxfev": 8000})
-        out.append(((res.x * scale).reshape(dp.K_scale.shape), float(res.fun), int(res.nfev)))
-    return out
+    return nelder_mead_exact_norm(dp.P, K0s, dp.K_scale, dp.nmeas, dp.ncon)
 
 
 def main() -> None:

@@ -20,19 +20,18 @@ import argparse
 import pathlib
 import sys
 import time
-import warnings
 
-import control
 import numpy as np
-from scipy.optimize import minimize
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import vegasim  # noqa: E402
-from synthesis import lft_lower  # noqa: E402
 from vegasim.design import K_SCALE, DesignWeights, design_plant, load_weights, tune_point  # noqa: E402
 from vegasim.tune_cli import tune_schedule  # noqa: E402
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _peers import nelder_mead_exact_norm  # noqa: E402
 
 
 def _baseline_gains(m):
@@ -41,24 +40,7 @@ def _baseline_gains(m):
 
 
 def nelder_mead_peer(P, K0s):
-    scale = K_SCALE.ravel()
-
-    def f(x):
-        K = (x * scale).reshape(1, 4)
-        cl = lft_lower(P, K, 4, 1)
-        if np.max(np.linalg.eigvals(cl.A).real) >= 0:
-            return np.inf
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return float(control.linfnorm(cl)[0])
-
-    out = []
-    for K0 in K0s:
-        with np.errstate(invalid="ignore"):
-            res = minimize(f, np.ravel(K0) / scale, method="Nelder-Mead",
-                           options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 4000, "maxfev": 8000})
-        out.append(((res.x * scale), float(res.fun), int(res.nfev)))
-    return out
+    return [(K.ravel(), g, n) for K, g, n in nelder_mead_exact_norm(P, K0s, K_SCALE, 4, 1)]
 
 
 def main() -> None:
