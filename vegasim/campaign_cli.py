@@ -28,6 +28,7 @@ def _print_summary(name: str, summ) -> None:
 def cmd_campaign(args) -> int:
     import vegasim
     from .batch import read_records
+    from ._io import write_csv
     from .campaign import compare, records_frame, run_campaign
 
     if args.compare:
@@ -53,9 +54,7 @@ def cmd_campaign(args) -> int:
     summ = c.summary()
     _print_summary(out.name, summ)
     path = out / "summary.csv"
-    with open(path, "w") as fh:
-        fh.write(f"# campaign {c.meta}; SI units (Pa rad, rad, m, m/s); runs ending 'ok' only\n")
-        summ.to_csv(fh, float_format="%.8g")
+    write_csv(path, summ, f"campaign {c.meta}; SI units (Pa rad, rad, m, m/s); runs ending 'ok' only", index=True)
     print(f"wrote {path} (records: {out / 'runs.jsonl'})")
     return 0
 

@@ -48,6 +48,7 @@ def cmd_mission(args) -> int:
 
 def cmd_trajectory(args) -> int:
     import vegasim
+    from ._io import write_csv
 
     m = vegasim.load_mission(args.mission)
     tr = vegasim.nominal_trajectory(m)
@@ -62,16 +63,13 @@ def cmd_trajectory(args) -> int:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trajectory.csv"
-    with open(path, "w") as fh:
-        fh.write(f"# nominal ascent of mission {m.name}; SI units (m, m/s, rad, Pa, kg, N); index t [s]\n")
-        tr.to_csv(fh, float_format="%.8g")
+    write_csv(path, tr, f"nominal ascent of mission {m.name}; SI units (m, m/s, rad, Pa, kg, N); index t [s]",
+              index=True)
     print(f"wrote {path}")
     sig = vegasim.rigid_sigma_levels(m)
     path = out / "rigid_sigma_levels.csv"
-    with open(path, "w") as fh:
-        fh.write("# Table 1 levels of the rigid flags read off the +-1 ascent runs: column '<param>:<flag>' = "
-                 "(x(+1) - x(-1))/2, SI units of the parameter; index t [s]\n")
-        sig.iloc[::10].to_csv(fh, float_format="%.8g")
+    write_csv(path, sig.iloc[::10], "Table 1 levels of the rigid flags read off the +-1 ascent runs: column "
+              "'<param>:<flag>' = (x(+1) - x(-1))/2, SI units of the parameter; index t [s]", index=True)
     print(f"wrote {path}")
     return 0
 

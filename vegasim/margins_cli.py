@@ -94,6 +94,7 @@ def nichols_figure(mission, schedule, path, req, delta=None):
 def cmd_margins(args) -> int:
     import vegasim
 
+    from ._io import write_csv
     from .loops import margins_table, nominal_requirements
 
     m = vegasim.load_mission(args.mission)
@@ -106,10 +107,8 @@ def cmd_margins(args) -> int:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "margins.csv"
-    with open(path, "w") as fh:
-        fh.write(f"# margins of schedule '{sched.name}' on {m.name}, nominal, Table 2 nominal bounds; "
-                 "gains [dB], delay margins [s], frequencies [rad/s], t [s]\n")
-        df.to_csv(fh, index=False, float_format="%.8g")
+    write_csv(path, df, f"margins of schedule '{sched.name}' on {m.name}, nominal, Table 2 nominal bounds; "
+              "gains [dB], delay margins [s], frequencies [rad/s], t [s]")
     print(f"wrote {path}")
     path = out / "nichols.png"
     nichols_figure(m, sched, path, req)

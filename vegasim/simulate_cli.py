@@ -16,6 +16,7 @@ RESULTS = pathlib.Path("results")
 
 def cmd_simulate(args) -> int:
     import vegasim
+    from ._io import write_csv
     from .cli import _parse_delta
     from .simulation import plot_flight, simulate
 
@@ -38,10 +39,8 @@ def cmd_simulate(args) -> int:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "history.csv"
-    with open(path, "w") as fh:
-        fh.write(f"# closed-loop flight, mission {m.name}, inputs {r.inputs()}; SI units (m, m/s, rad, rad/s, "
-                 "Pa, Pa rad); one row per control instant\n")
-        r.history.to_csv(fh, index=False, float_format="%.8g")
+    write_csv(path, r.history, f"closed-loop flight, mission {m.name}, inputs {r.inputs()}; SI units (m, m/s, "
+              "rad, rad/s, Pa, Pa rad); one row per control instant")
     print(f"wrote {path}")
     f1, f2 = plot_flight(r, m)
     for fig, name in ((f1, "qalpha_mach.png"), (f2, "beta_t.png")):
