@@ -34,6 +34,8 @@ import control
 import numpy as np
 import pandas as pd
 
+from ._io import write_csv
+
 __all__ = ["ControllerPoint", "GainSchedule", "GAIN_COLUMNS", "FILTER_COLUMNS", "control_law",
            "discrete_law", "filter_tfs"]
 
@@ -148,11 +150,9 @@ class GainSchedule:
         df = self.to_pandas()
         if extra is not None:
             df = pd.concat([df, extra.reset_index(drop=True)], axis=1)
-        pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w") as fh:
-            fh.write(f"# gain schedule '{self.name}'. Units: Kp [rad/rad], Kd [rad/(rad/s)], Kz [rad/m], "
-                     "Kzd [rad/(m/s)], filter frequencies [rad/s]; errors are measured minus reference\n")
-            df.to_csv(fh, index=False, float_format="%.10g")
+        write_csv(path, df, f"gain schedule '{self.name}'. Units: Kp [rad/rad], Kd [rad/(rad/s)], Kz [rad/m], "
+                  "Kzd [rad/(m/s)], filter frequencies [rad/s]; errors are measured minus reference",
+                  float_format="%.10g")
 
     @classmethod
     def from_csv(cls, path, v_ng_of_t=None, default: "GainSchedule | None" = None,
