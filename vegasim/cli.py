@@ -137,14 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default=str(RESULTS / "figures"), help="output folder")
     sp.set_defaults(func=cmd_figures)
 
-    # --- further subcommands register below (simulate, margins, tune, ...) ---
-    for mod in ("margins_cli", "simulate_cli", "campaign_cli", "tune_cli"):
-        try:
-            module = __import__(f"vegasim.{mod}", fromlist=["register"])
-        except ModuleNotFoundError as exc:
-            if exc.name != f"vegasim.{mod}":
-                raise
-            continue
+    # subcommands kept in their own modules, each with register(sub, common)
+    from . import campaign_cli, margins_cli, simulate_cli, tune_cli
+
+    for module in (margins_cli, simulate_cli, campaign_cli, tune_cli):
         module.register(sub, common)
     return p
 

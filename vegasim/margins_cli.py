@@ -18,18 +18,11 @@ RESULTS = pathlib.Path("results")
 
 def load_schedule(mission, name: str):
     """``baseline`` or the path of a gain-schedule CSV (missing filter columns from the baseline)."""
-    from .baseline import baseline_schedule
-    from .trajectory import nominal_trajectory
+    from .simulation import resolve_controller
 
-    base = baseline_schedule(mission)
-    if name == "baseline":
-        return base
-    path = pathlib.Path(name)
-    if not path.is_file():
+    if name != "baseline" and not pathlib.Path(name).is_file():
         raise ValueError(f"--controller: '{name}' is neither 'baseline' nor an existing CSV file")
-    tr = nominal_trajectory(mission)
-    t, v = tr.index.to_numpy(dtype=float), tr["v_ng"].to_numpy(dtype=float)
-    return type(base).from_csv(path, v_ng_of_t=lambda x: float(np.interp(x, t, v)), default=base)
+    return resolve_controller(mission, name)[0]
 
 
 def _fmt(x: float, scale: float = 1.0, width: int = 8, prec: int = 1) -> str:

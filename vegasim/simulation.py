@@ -193,15 +193,12 @@ def resolve_controller(mission: Mission, controller) -> tuple[GainSchedule, str]
     if isinstance(controller, (str, os.PathLike)):
         from .trajectory import nominal_trajectory
 
-        baseline_schedule = _baseline
-
+        # v_ng of the design times from the nominal ascent; filter columns missing from the
+        # file come from the baseline
         nom = nominal_trajectory(mission)
         tt, vv = nom.index.to_numpy(), nom["v_ng"].to_numpy()
-        try:
-            default = baseline_schedule(mission)
-        except ValueError:
-            default = None  # no baseline yet: filter columns must be in the file
-        sch = GainSchedule.from_csv(controller, v_ng_of_t=lambda t: np.interp(t, tt, vv), default=default)
+        sch = GainSchedule.from_csv(controller, v_ng_of_t=lambda t: float(np.interp(t, tt, vv)),
+                                    default=_baseline(mission))
         return sch, str(controller)
     raise TypeError(f"controller must be 'baseline', a GainSchedule or a CSV path, got {controller!r}")
 
