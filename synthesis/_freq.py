@@ -58,10 +58,17 @@ def freq_resp_matrices(
 
 
 def sigma_max_of(H: np.ndarray) -> np.ndarray:
-    """Largest singular value of each matrix of a ``(n_omega, ny, nu)`` stack."""
+    """Largest singular value of each matrix of a ``(n_omega, ny, nu)`` stack.
+
+    ``sqrt(lambda_max)`` of the smaller Gram matrix (``H H^H`` or ``H^H H``): equal to the SVD's
+    value to machine precision relative to it (``lambda_max = ||H||^2``), about twice as fast
+    for the small matrices of a generalised plant.
+    """
     if H.shape[1] == 0 or H.shape[2] == 0:
         return np.zeros(H.shape[0])
-    return np.linalg.svd(H, compute_uv=False)[:, 0]
+    Hh = np.conj(np.swapaxes(H, 1, 2))
+    gram = H @ Hh if H.shape[1] <= H.shape[2] else Hh @ H
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, -1], 0.0))
 
 
 def pole_frequency_range(poles: np.ndarray, default: tuple[float, float] = (1e-2, 1e2)) -> tuple[float, float]:

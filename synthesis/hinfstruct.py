@@ -11,7 +11,8 @@ slower and did not converge):
 
       min gamma  s.t.  sigma_max(T_p(j w_i; K)) <= gamma,   alpha(A_cl,p(K)) <= -eps
 
-  solved by IPOPT (CasADi) with a limited-memory Hessian. The singular values are a
+  solved by IPOPT (CasADi) with a dense damped-BFGS Hessian of the Lagrangian (:class:`_BFGSHessian`;
+  IPOPT's own limited-memory mode is an option). The singular values are a
   ``casadi.Callback`` with the analytic gradient ``d sigma = Re(u^H dT v)``; the closed loop on the
   grid is ``T = P11 + P12 K (I - P22 K)^-1 P21`` from the open-loop responses computed once per
   grid, so ``dT = P12 (I - K P22)^-1 dK (I - P22 K)^-1 P21``. ``alpha`` is the spectral
@@ -21,7 +22,13 @@ slower and did not converge):
   L-BFGS-B, then the exact abscissa, then random perturbations) until ``alpha < -eps``;
 * certification: the exact norm (:func:`synthesis.norms.hinf_norm`) of the returned closed loop;
   its peak frequency is added to the grid and the NLP re-solved from the current point until the
-  gridded value is within ``tol`` (relative) of the exact one.
+  gridded value is within ``tol`` (relative) of the exact one. The re-solves are warm-started
+  (IPOPT multipliers, small barrier parameter), so they take a few iterations; each adds a
+  cluster of frequencies around the peak (:data:`_CLUSTER`), so the gridded optimum approaches
+  the exact one and the gains do not depend on the refinement path.
+* ``omega = 0`` may be on the grid (the certification adds it for a DC peak): it is evaluated
+  from the closed-loop matrices, ``T(0) = D_cl - C_cl A_cl^-1 B_cl``, valid for plants with
+  integrators.
 
 The gridded value ``gamma_grid`` is a *lower bound* over the grid; ``gamma`` is always the
 *exact* norm of the returned gain's closed loop (worst over the plants). The optimum is local:
@@ -151,7 +158,9 @@ def lft_lower(P: control.StateSpace, K: np.ndarray, nmeas: int, ncon: int) -> co
 def default_grid(plants: Sequence[control.StateSpace], n: int = 120) -> np.ndarray:
     """Log-spaced grid from ``1e-2 min|pole|`` to ``1e2 max|pole|`` over all plants (rad/s).
 
-    Zero poles are ignored; lightly damped pole frequencies are added to the grid.
+    Zero poles are ignored; lightly damped pole frequencies are added to the grid. ``omega = 0``
+    is not included: the certification adds it when the exact peak is there (on the VEGA problem
+    a DC point from the start made IPOPT's path much longer: 2x the iterations, measured).
     """
     poles = np.concatenate([np.linalg.eigvals(ss_matrices(p)[0]) if p.nstates else [] for p in plants])
     lo, hi = pole_frequency_range(poles, default=(1.0, 1.0))
@@ -266,19 +275,51 @@ def _random_start(st: _Structure, rng: np.random.Generator) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
+def _top_singular_triplet(T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Largest singular value and its unit singular vectors ``(s1, u1, v1)`` of a ``(n, p, q)`` stack.
+
+    From the Hermitian eigenproblem of the smaller Gram matrix (``T T^H`` or ``T^H T``), about
+    twice as fast as a stacked SVD for the small matrices here; ``s1 = sqrt(lambda_max)`` is
+    accurate to machine precision relative to ``s1`` (``lambda_max = ||T||^2``). For ``s1 = 0``
+    the vectors are zero (the gradient is then taken as zero).
+    """
+    Th = np.conj(np.swapaxes(T, 1, 2))
+    if T.shape[1] <= T.shape[2]:
+        lam, U = np.linalg.eigh(T @ Th)
+        s1 = np.sqrt(np.maximum(lam[:, -1], 0.0))
+        u1 = U[:, :, -1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v1 = np.where(s1[:, None] > 0, np.einsum("wqp,wp->wq", Th, u1) / s1[:, None], 0.0)
+    else:
+        lam, V = np.linalg.eigh(Th @ T)
+        s1 = np.sqrt(np.maximum(lam[:, -1], 0.0))
+        v1 = V[:, :, -1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u1 = np.where(s1[:, None] > 0, np.einsum("wpq,wq->wp", T, v1) / s1[:, None], 0.0)
+    return s1, u1, v1
+
+
 class _Evaluator:
-    """Gridded singular values and spectral abscissae of all closed loops, with gradients in x."""
+    """Gridded singular values and spectral abscissae of all closed loops, with gradients in x.
+
+    ``omega > 0`` (``inf`` allowed) uses the open-loop responses computed once and the LFT
+    ``T = P11 + P12 K (I - P22 K)^-1 P21``. ``omega = 0`` uses the closed-loop matrices,
+    ``T(0) = D_cl - C_cl A_cl^-1 B_cl``, because the open-loop response is singular there for
+    plants with integrators (a launcher's drift); with it on the grid a closed-loop pole creeping
+    to the origin (invisible to a grid starting at ``omega_min > 0``) makes ``T(0)`` large.
+    """
 
     def __init__(self, parts: list[_Partition], st: _Structure, omega: np.ndarray):
         self.parts, self.st, self.omega = parts, st, np.asarray(omega, float)
+        self.has_dc = bool(self.omega.size) and self.omega[0] == 0.0
+        w_ol = self.omega[1:] if self.has_dc else self.omega
         self.resp = []
-        ncon, nmeas = st.shape
         for pt in parts:
             B = np.hstack([pt.B1, pt.B2])
             C = np.vstack([pt.C1, pt.C2])
             D = np.block([[pt.D11, pt.D12], [pt.D21, pt.D22]])
             with np.errstate(all="raise"):
-                H = freq_resp_matrices(pt.A, B, C, D, self.omega)
+                H = freq_resp_matrices(pt.A, B, C, D, w_ol)
             nw, nz = pt.nw, pt.nz
             self.resp.append((H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:]))
         self._key = None
@@ -287,13 +328,49 @@ class _Evaluator:
     def n_sigma(self) -> int:
         return len(self.parts) * self.omega.size
 
+    @staticmethod
+    def _dc(pt: _Partition, cl):
+        """``T(0)`` and the factors of ``dT(0) = Tu dK Ty`` (shapes ``(1, ., .)``) from the
+        closed-loop matrices ``cl``; ``T(0) = inf`` if ``A_cl`` is singular."""
+        Acl, Bcl, Ccl, Dcl, Mi, Ni = cl
+        if pt.A.size == 0:
+            return Dcl[None], (pt.D12 @ Mi)[None], (Ni @ pt.D21)[None]
+        try:
+            with np.errstate(all="ignore"):
+                X = np.linalg.solve(Acl, Bcl)  # A_cl^-1 B_cl
+                Y = np.linalg.solve(Acl.T, Ccl.T).T  # C_cl A_cl^-1
+                T0 = Dcl - Ccl @ X
+        except np.linalg.LinAlgError:
+            T0 = np.full(Dcl.shape, np.inf)
+        if not np.all(np.isfinite(T0)):
+            inf = np.full(Dcl.shape, np.inf)
+            return inf[None], np.zeros((1,) + pt.D12.shape), np.zeros((1,) + pt.D21.shape)
+        return T0[None], ((pt.D12 - Y @ pt.B2) @ Mi)[None], (Ni @ (pt.D21 - pt.C2 @ X))[None]
+
+    def _closed_loop_grid(self, k: int, K: np.ndarray, cl=None):
+        """``T`` on the grid and the factors ``Tu``, ``Ty`` with ``dT = Tu dK Ty``; ``cl`` are the
+        closed-loop matrices of plant ``k`` (:func:`_closed_loop_matrices`) if already known."""
+        P11, P12, P21, P22 = self.resp[k]
+        ncon, nmeas = K.shape
+        Mi = np.linalg.inv(np.eye(ncon) - K @ P22)  # (n_omega, ncon, ncon)
+        Ty = np.linalg.solve(np.eye(nmeas) - P22 @ K, P21)  # (n_omega, nmeas, nw)
+        T = P11 + P12 @ K @ Ty
+        Tu = P12 @ Mi  # (n_omega, nz, ncon)
+        if self.has_dc:
+            pt = self.parts[k]
+            T0, Tu0, Ty0 = self._dc(pt, _closed_loop_matrices(pt, K) if cl is None else cl)
+            T, Tu, Ty = (np.concatenate([a, b]) for a, b in ((T0, T), (Tu0, Tu), (Ty0, Ty)))
+        return T, Tu, Ty
+
     def sigma(self, K: np.ndarray) -> np.ndarray:
         """Shape ``(n_plants, n_omega)``; no gradient."""
         out = []
-        for P11, P12, P21, P22 in self.resp:
-            N = np.eye(K.shape[1]) - P22 @ K
-            T = P11 + P12 @ K @ np.linalg.solve(N, P21)
-            out.append(sigma_max_of(T))
+        for k in range(len(self.parts)):
+            T = self._closed_loop_grid(k, K)[0]
+            s = np.full(T.shape[0], np.inf)
+            fin = np.all(np.isfinite(T), axis=(1, 2))
+            s[fin] = sigma_max_of(T[fin])
+            out.append(s)
         return np.array(out)
 
     def _compute(self, x: np.ndarray) -> None:
@@ -302,25 +379,23 @@ class _Evaluator:
             return
         st = self.st
         K = st.K(x)
-        ncon, nmeas = st.shape
-        vals, jacs = [], []
-        for P11, P12, P21, P22 in self.resp:
-            Mi = np.linalg.inv(np.eye(ncon) - K @ P22)  # (nw, ncon, ncon)
-            Ty = np.linalg.solve(np.eye(nmeas) - P22 @ K, P21)  # (nw, nmeas, nw_in)
-            T = P11 + P12 @ K @ Ty
-            Tu = P12 @ Mi  # (n_omega, nz, ncon)
-            U, s, Vh = np.linalg.svd(T, full_matrices=False)
-            u1, v1 = U[:, :, 0], Vh[:, 0, :].conj()
+        vals, jacs, ab, gab = [], [], [], []
+        for k, pt in enumerate(self.parts):
+            cl = _closed_loop_matrices(pt, K)
+            a_, g_ = _abscissa_grad(pt, cl, st)
+            ab.append(a_)
+            gab.append(g_)
+            T, Tu, Ty = self._closed_loop_grid(k, K, cl)
+            if not np.all(np.isfinite(T)):  # singular A_cl at omega = 0: an evaluation error
+                vals.append(np.full(T.shape[0], np.inf))
+                jacs.append(np.zeros((T.shape[0], st.nx)))
+                continue
+            s1, u1, v1 = _top_singular_triplet(T)
             a = np.einsum("wz,wzc->wc", u1.conj(), Tu)
             b = np.einsum("wyn,wn->wy", Ty, v1)
             G = np.real(a[:, :, None] * b[:, None, :])
-            vals.append(s[:, 0])
+            vals.append(s1)
             jacs.append(st.grad_x(G))
-        ab, gab = [], []
-        for pt in self.parts:
-            a_, g_ = _abscissa_grad(pt, K, st)
-            ab.append(a_)
-            gab.append(g_)
         self._vals = np.concatenate(vals + [np.array(ab)])
         self._jac = np.vstack(jacs + [np.array(gab)])
         self._key = key
@@ -339,11 +414,12 @@ def _eig_lr(A: np.ndarray):
     return lam, vl, vr
 
 
-def _abscissa_grad(pt: _Partition, K: np.ndarray, st: _Structure) -> tuple[float, np.ndarray]:
-    """Spectral abscissa of ``A_cl`` and its gradient in ``x`` (rightmost eigenvalue, simple)."""
+def _abscissa_grad(pt: _Partition, cl, st: _Structure) -> tuple[float, np.ndarray]:
+    """Spectral abscissa of ``A_cl`` and its gradient in ``x`` (rightmost eigenvalue, simple);
+    ``cl`` are the closed-loop matrices (:func:`_closed_loop_matrices`)."""
     if pt.A.size == 0:
         return -1.0, np.zeros(st.nx)
-    Acl, _, _, _, Mi, Ni = _closed_loop_matrices(pt, K)
+    Acl, _, _, _, Mi, Ni = cl
     lam, vl, vr = _eig_lr(Acl)
     k = int(np.argmax(lam.real))
     return float(lam[k].real), st.grad_x(_eig_real_grad(pt, Mi, Ni, vl[:, k], vr[:, k]))
@@ -426,7 +502,7 @@ def _stabilise(parts, st: _Structure, x0: np.ndarray, eps: float, rng, retries: 
                     f = -np.inf
                     g = np.zeros(st.nx)
                     for pt in parts:
-                        a_, g_ = _abscissa_grad(pt, K, st)
+                        a_, g_ = _abscissa_grad(pt, _closed_loop_matrices(pt, K), st)
                         if a_ > f:
                             f, g = a_, g_
                     m = f
@@ -505,6 +581,89 @@ class _ConstraintCallback(ca.Callback):
         self._jac = _JacCallback(name, self.ev, self.nx, self.nout, opts)
         return self._jac
 
+
+
+#: initial BFGS matrix ``B0 * I``, used for the first step only (then Shanno-Phua rescaling)
+_BFGS_B0 = 1e-3
+
+
+#: smallest eigenvalue of the BFGS matrix relative to its largest (measured on the 9 VEGA
+#: points: 1e-8 left 400-iteration crawls under IPOPT's inertia regularisation, 1e-6 none)
+_BFGS_COND_MIN = 1e-6
+
+
+class _BFGSHessian(ca.Callback):
+    """Dense damped-BFGS approximation of the Hessian of the Lagrangian, as IPOPT's ``hess_lag``.
+
+    The NLP has only ``nx + 1`` variables (gains and gamma; gamma enters linearly), so a dense
+    BFGS matrix of the ``x`` block costs nothing, while IPOPT's own limited-memory mode spends
+    about 1 ms per iteration in low-rank updates of its KKT solves (measured: 1.5 ms against
+    0.5 ms per iteration with 101 constraints). Each call takes the pair ``s = x - x_prev``,
+    ``y = (J(x) - J(x_prev))^T lam`` (the current multipliers, as in SQP), Powell-damped so that
+    ``s^T y >= 0.2 s^T B s``, with eigenvalues clipped to ``_BFGS_COND_MIN`` of the largest so
+    that the matrix stays positive definite in floating point; the first pair rescales the
+    initial ``B0 I`` to ``(y^T y / s^T y) I`` (Shanno-Phua). Each solve starts afresh (carrying
+    ``B`` over to the warm-started re-solves made them slower: it had the old gamma scale).
+    """
+
+    def __init__(self, name, ev: _Evaluator, nx: int, ng: int, g_scale: float):
+        ca.Callback.__init__(self)
+        self.ev, self.nx, self.ng, self.g_scale = ev, nx, ng, g_scale
+        self.B = None
+        self._scaled = False
+        self._x = self._J = None
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return 4  # x, p, lam_f, lam_g
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return [ca.Sparsity.dense(self.nx + 1, 1), ca.Sparsity(0, 0), ca.Sparsity.dense(1, 1),
+                ca.Sparsity.dense(self.ng, 1)][i]
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.upper(self.nx + 1)
+
+    def eval(self, arg):
+        x = np.array(arg[0]).ravel()[: self.nx]
+        lam = np.array(arg[3]).ravel()
+        lam = np.concatenate([lam[: self.ev.n_sigma] / self.g_scale, lam[self.ev.n_sigma:]])
+        J = self.ev.jacobian(x).copy()
+        if self.B is None:
+            self.B = _BFGS_B0 * np.eye(self.nx)
+        elif self._x is not None:
+            self._update(x - self._x, (J - self._J).T @ lam)
+        self._x, self._J = x.copy(), J
+        H = np.zeros((self.nx + 1, self.nx + 1))
+        H[: self.nx, : self.nx] = self.B
+        return [ca.triu(ca.DM(H))]
+
+    def _update(self, s: np.ndarray, y: np.ndarray) -> None:
+        if not np.all(np.isfinite(y)) or np.linalg.norm(s) <= 1e-14 * (1.0 + np.linalg.norm(self._x)):
+            return
+        if not self._scaled:
+            sy = s @ y
+            if sy > 0:
+                self.B = np.eye(self.nx) * (y @ y) / sy
+                self._scaled = True
+        Bs = self.B @ s
+        sBs = s @ Bs
+        if sBs <= 0:
+            return
+        sy = s @ y
+        if sy < 0.2 * sBs:  # Powell damping
+            th = 0.8 * sBs / (sBs - sy)
+            y = th * y + (1.0 - th) * Bs
+            sy = s @ y
+        B = self.B - np.outer(Bs, Bs) / sBs + np.outer(y, y) / sy
+        # keep B numerically positive definite: an eigenvalue ratio near 1/eps makes MUMPS see
+        # negative pivots and IPOPT regularise every step (seen: steps of 1e-4 for 400 iterations)
+        lam, V = np.linalg.eigh(0.5 * (B + B.T))
+        lam = np.maximum(lam, _BFGS_COND_MIN * lam[-1])
+        self.B = (V * lam) @ V.T
 
 # --------------------------------------------------------------------------------------------
 # Results
@@ -591,13 +750,20 @@ class HinfstructResult:
 # --------------------------------------------------------------------------------------------
 
 
+#: relative offsets of the frequencies added around each finite exact peak at a refinement: a
+#: cluster keeps the peak resolved while the gains move (a single point lets a sharp resonance
+#: slide off it), so the gridded optimum approaches the exact one and the gains do not depend on
+#: the refinement path (measured on the VEGA problem: gains reproducible to ~0.1 %)
+_CLUSTER = (0.003, 0.01, 0.03)
+
+
 def _refinement_frequencies(peaks, grid: np.ndarray) -> np.ndarray:
     """Frequencies to add to the grid for the exact peaks ``peaks`` (rad/s).
 
-    A peak at ``omega = inf`` (the closed-loop feedthrough, ``sigma_max(D_cl)``) adds
-    ``inf`` itself: the open-loop response there is ``D``, evaluated exactly. A peak at
-    ``omega = 0`` extends the grid a decade downwards (``omega = 0`` itself is singular for
-    open-loop plants with integrators, such as a launcher's drift).
+    A finite peak adds itself and the cluster ``w (1 +- r)``, ``r`` in :data:`_CLUSTER`. A peak
+    at ``omega = inf`` (the closed-loop feedthrough, ``sigma_max(D_cl)``) adds ``inf`` itself:
+    the open-loop response there is ``D``, evaluated exactly. A peak at ``omega = 0`` adds ``0``
+    (evaluated from the closed-loop matrices, see :class:`_Evaluator`).
     """
     out = []
     for w in peaks:
@@ -606,9 +772,10 @@ def _refinement_frequencies(peaks, grid: np.ndarray) -> np.ndarray:
         if np.isinf(w):
             out.append(np.inf)
         elif w <= 0:
-            out.append(float(np.min(grid[grid > 0])) / 10.0)
+            out.append(0.0)
         else:
             out.append(float(w))
+            out.extend(float(w) * (1.0 + sgn * r) for r in _CLUSTER for sgn in (-1.0, 1.0))
     return np.asarray(out, float)
 
 
@@ -623,7 +790,42 @@ def _exact_worst(plants, K, nmeas, ncon) -> tuple[float, float, list[float]]:
     return float(worst), float(wpk), peaks
 
 
-def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter):
+@dataclass
+class _Warm:
+    """IPOPT primal-dual point of a previous solve, to warm-start the re-solve on a refined grid."""
+
+    omega: np.ndarray  # grid of the previous solve
+    lam_sigma: np.ndarray  # (n_plants, n_omega) multipliers of the sigma constraints
+    lam_abscissa: np.ndarray  # (n_plants,)
+    lam_x: np.ndarray  # bound multipliers of (x, gamma)
+    g_scale: float  # scale of gamma in the previous solve
+
+    def multipliers(self, omega: np.ndarray, g_scale: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(lam_g, lam_x)`` for the new grid ``omega`` (a superset of the old one, 0 at the new
+        points) and gamma scale: the sigma multipliers sum to 1 whatever the scale, those of the
+        abscissa and of the gain bounds scale as ``1 / g_scale``."""
+        idx = np.searchsorted(omega, self.omega)
+        lam = np.zeros((self.lam_sigma.shape[0], omega.size))
+        lam[:, idx] = self.lam_sigma
+        r = self.g_scale / g_scale
+        lam_x = self.lam_x.copy()
+        lam_x[:-1] *= r
+        return np.concatenate([lam.ravel(), r * self.lam_abscissa]), lam_x
+
+
+#: IPOPT options of a warm-started re-solve after a grid refinement: start near the previous
+#: optimum with a small barrier parameter (the previous duals are nearly optimal)
+_WARM_OPTIONS = {"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bound_push": 1e-9,
+                 "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
+                 "warm_start_slack_bound_frac": 1e-9, "warm_start_mult_bound_push": 1e-9}
+
+
+def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter, warm: _Warm | None = None,
+               hessian: str = "bfgs"):
+    """One IPOPT solve of the epigraph NLP on the grid of ``ev`` from ``x0``.
+
+    Returns ``(x, iterations, status, warm)`` where ``warm`` holds the final multipliers.
+    """
     nx = st.nx
     cb = _ConstraintCallback("hinf_cons", ev, nx)
     sig0 = ev.values(x0)[: ev.n_sigma]
@@ -633,11 +835,22 @@ def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter):
     c = cb(X)
     cons = ca.vertcat(c[: ev.n_sigma] / g_scale - G, c[ev.n_sigma:])
     opts = {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-        "ipopt.hessian_approximation": "limited-memory",
+        # an evaluation error (inf: A_cl singular at omega = 0) makes IPOPT cut the step back,
+        # which is the intended handling: CasADi need not print a warning for it
+        "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "show_eval_warnings": False,
         "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
         "ipopt.acceptable_iter": 10, "ipopt.mu_strategy": "adaptive",
     }
+    hess = None
+    if hessian == "bfgs":
+        hess = _BFGSHessian("hinf_hess", ev, nx, ev.n_sigma + len(ev.parts), g_scale)
+        opts["hess_lag"] = hess
+    elif hessian == "limited-memory":
+        opts["ipopt.hessian_approximation"] = "limited-memory"
+    else:
+        raise ValueError(f"hessian must be 'bfgs' or 'limited-memory', got {hessian!r}")
+    if warm is not None:
+        opts.update({f"ipopt.{k}": v for k, v in _WARM_OPTIONS.items()})
     opts.update({f"ipopt.{k}": v for k, v in (ipopt_opts or {}).items()})
     solver = ca.nlpsol("hinfstruct", "ipopt", {"x": ca.vertcat(X, G), "f": G, "g": cons}, opts)
     xl = np.where(np.isfinite(st.lb), st.lb / st.scale, -np.inf)
@@ -646,14 +859,21 @@ def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter):
     ubx = np.concatenate([xu, [np.inf]])
     ubg = np.concatenate([np.zeros(ev.n_sigma), np.full(len(ev.parts), -eps)])
     v0 = np.concatenate([x0, [float(np.max(sig0)) / g_scale * (1 + 1e-6)]])
+    args = dict(x0=v0, lbx=lbx, ubx=ubx, lbg=-np.inf, ubg=ubg)
+    if warm is not None:
+        lam_g0, lam_x0 = warm.multipliers(ev.omega, g_scale)
+        args.update(lam_g0=lam_g0, lam_x0=lam_x0)
     try:
-        sol = solver(x0=v0, lbx=lbx, ubx=ubx, lbg=-np.inf, ubg=ubg)
+        sol = solver(**args)
     except RuntimeError as exc:  # e.g. a singular loop met inside the callback
-        return x0, 0, f"nlp error: {exc}"[:200]
+        return x0, 0, f"nlp error: {exc}"[:200], None
     stats = solver.stats()
     # IPOPT relaxes bounds by ~1e-8 (bound_relax_factor): clip so that bounds hold exactly
     x = np.clip(np.array(sol["x"]).ravel()[:nx], xl, xu)
-    return x, int(stats.get("iter_count", 0)), str(stats.get("return_status", "?"))
+    lam_g = np.array(sol["lam_g"]).ravel()
+    new_warm = _Warm(ev.omega.copy(), lam_g[: ev.n_sigma].reshape(len(ev.parts), -1),
+                     lam_g[ev.n_sigma:], np.array(sol["lam_x"]).ravel(), g_scale)
+    return x, int(stats.get("iter_count", 0)), str(stats.get("return_status", "?")), new_warm
 
 
 def hinfstruct(
@@ -672,6 +892,7 @@ def hinfstruct(
     stab_retries: int = 6,
     max_iter: int = 500,
     ipopt_options: dict | None = None,
+    hessian: str = "bfgs",
 ) -> HinfstructResult:
     """Structured H-infinity synthesis of a static gain ``u = K y``.
 
@@ -688,9 +909,11 @@ def hinfstruct(
     seed : int or numpy.random.Generator
         Seed of the random starts (reproducible).
     omega : array_like, optional
-        Initial frequency grid (rad/s). Default :func:`default_grid` (about 120 points between
-        ``1e-2 min|pole|`` and ``1e2 max|pole|``). Certification frequencies are appended
-        (``np.inf`` for a feedthrough peak: the response there is ``D``).
+        Initial frequency grid (rad/s, ``>= 0``). Default :func:`default_grid` (about 120 points
+        between ``1e-2 min|pole|`` and ``1e2 max|pole|``). ``0`` is evaluated from the
+        closed-loop matrices (valid for plants with integrators). Certification frequencies are
+        appended (``np.inf`` for a feedthrough peak: the response there is ``D``; ``0`` for a
+        DC peak).
     K_fixed : array_like or (mask, values), optional
         Fixed entries. Either an array shaped ``(ncon, nmeas)`` with ``NaN`` at the free entries
         and the fixed values elsewhere, or a tuple ``(mask, values)`` with ``mask`` True at the
@@ -713,6 +936,10 @@ def hinfstruct(
         IPOPT iteration limit per solve.
     ipopt_options : dict, optional
         Extra IPOPT options (without the ``ipopt.`` prefix).
+    hessian : {'bfgs', 'limited-memory'}
+        Hessian of the Lagrangian: a dense damped BFGS matrix passed to IPOPT as its exact
+        Hessian (default; cheap for the few gains of a structured controller), or IPOPT's own
+        limited-memory quasi-Newton approximation.
 
     Returns
     -------
@@ -734,11 +961,13 @@ def hinfstruct(
         raise ValueError(f"all plants must have the same input/output dimensions, got {dims}")
     if int(starts) < 1:
         raise ValueError("starts must be >= 1")
+    if hessian not in ("bfgs", "limited-memory"):
+        raise ValueError(f"hessian must be 'bfgs' or 'limited-memory', got {hessian!r}")
     st = _structure(ncon, nmeas, K_fixed, K_bounds, K_scale)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     grid = default_grid(plants) if omega is None else np.asarray(omega, float).ravel()
-    if grid.size == 0 or np.any(np.isnan(grid)) or np.any(grid <= 0):
-        raise ValueError("omega must be a non-empty array of positive frequencies (np.inf allowed)")
+    if grid.size == 0 or np.any(np.isnan(grid)) or np.any(grid < 0):
+        raise ValueError("omega must be a non-empty array of frequencies >= 0 (np.inf allowed)")
     grid = np.unique(grid)
     eps = float(stability_margin)
 
@@ -769,8 +998,9 @@ def hinfstruct(
             xs = x0
         x, iters, refinements, status, certified = xs, 0, 0, "", False
         gamma_ex, gamma_gr = np.inf, np.inf
+        warm = None
         while True:
-            x_new, it, status = _solve_nlp(ev, st, x, eps, ipopt_options, max_iter)
+            x_new, it, status, warm = _solve_nlp(ev, st, x, eps, ipopt_options, max_iter, warm, hessian)
             iters += it
             K = st.K(x_new)
             try:

@@ -150,7 +150,7 @@ def _grid_search(mats, poles, n_grid: int = 800):
         lo, hi = np.log10(grid[i - 1]), np.log10(grid[i + 1])
         res = minimize_scalar(
             lambda lw: -_sigma_at(mats, 10.0**lw), bounds=(lo, hi), method="bounded",
-            options={"xatol": 1e-10},
+            options={"xatol": 1e-8},  # in log10(omega): omega to 2e-8 relative
         )
         w = float(10.0**res.x)
         g = _sigma_at(mats, w)

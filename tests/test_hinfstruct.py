@@ -254,3 +254,63 @@ def test_no_stabilising_gain_gives_failure():
     assert res.gamma == np.inf
     assert "no stabilising gain" in res.message
     assert all(r.status == "stabilisation failed" for r in res.starts)
+
+
+# ---------------------------------------------------------------------------------------------
+# the NLP's constraint function: values and gradients
+# ---------------------------------------------------------------------------------------------
+
+
+def integrator_plant_with_d22() -> control.StateSpace:
+    """3 states with an open-loop integrator (response singular at omega = 0), 2 measurements,
+    2 controls, nonzero D22 (ill-posedness handled through (I - K D22)^-1)."""
+    rng = np.random.default_rng(7)
+    A = np.array([[0.0, 1.0, 0.0], [-2.0, -0.3, 1.0], [0.0, 0.0, -4.0]])
+    nw, nu, nz, ny = 2, 2, 3, 2
+    B = rng.standard_normal((3, nw + nu))
+    C = rng.standard_normal((nz + ny, 3))
+    D = 0.1 * rng.standard_normal((nz + ny, nw + nu))
+    return control.ss(A, B, C, D)
+
+
+def test_evaluator_values_and_jacobian():
+    """Oracles: the closed-loop state-space response of lft_lower (values, omega = 0 included,
+    where the open-loop response is singular), numpy's SVD, and central differences of the
+    gradients (step 1e-6 in scaled gains: truncation ~1e-12, round-off ~1e-10, hence rtol 1e-6)."""
+    import synthesis.hinfstruct  # noqa: F401  (the module, not the function of the same name)
+    import sys
+
+    hs = sys.modules["synthesis.hinfstruct"]
+    P = integrator_plant_with_d22()
+    st = hs._structure(2, 2, None, None, np.array([[1.0, 0.5], [0.2, 2.0]]))
+    omega = np.concatenate([[0.0], np.logspace(-2, 2, 30), [np.inf]])
+    ev = hs._Evaluator([hs._partition(P, 2, 2)], st, omega)
+    x = np.array([0.3, -0.4, 0.2, 0.1])
+    K = st.K(x)
+    cl = lft_lower(P, K, 2, 2)
+    assert np.max(np.linalg.eigvals(cl.A).real) < 0
+    H = np.array([cl(1j * w) if np.isfinite(w) else cl.D for w in omega])  # (n_omega, nz, nw)
+    sv = np.linalg.svd(H, compute_uv=False)[:, 0]
+    vals = ev.values(x)
+    np.testing.assert_allclose(vals[:-1], sv, rtol=1e-10)
+    np.testing.assert_allclose(ev.sigma(K)[0], sv, rtol=1e-10)
+    np.testing.assert_allclose(vals[-1], np.max(np.linalg.eigvals(cl.A).real), rtol=1e-10)
+    J = ev.jacobian(x)
+    h = 1e-6
+    Jfd = np.column_stack([(ev.values(x + h * e) - ev.values(x - h * e)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8 * np.max(np.abs(J)))
+
+
+def test_top_singular_triplet_matches_svd():
+    import sys
+
+    hs = sys.modules["synthesis.hinfstruct"]
+    rng = np.random.default_rng(3)
+    for shape in ((20, 6, 9), (20, 9, 6), (5, 1, 4)):
+        T = rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+        s1, u1, v1 = hs._top_singular_triplet(T)
+        np.testing.assert_allclose(s1, np.linalg.svd(T, compute_uv=False)[:, 0], rtol=1e-12)
+        # T v1 = s1 u1 and unit vectors (phase-independent checks)
+        np.testing.assert_allclose(np.einsum("wpq,wq->wp", T, v1), s1[:, None] * u1, atol=1e-10)
+        np.testing.assert_allclose(np.linalg.norm(u1, axis=1), 1.0, rtol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(v1, axis=1), 1.0, rtol=1e-12)
