@@ -1,5 +1,7 @@
 """Tests of :mod:`synthesis.hinfstruct` (analytic optima, 1-D scans, full-order bound, structure)."""
 
+import sys
+
 import numpy as np
 import pytest
 import control
@@ -277,10 +279,7 @@ def test_evaluator_values_and_jacobian():
     """Oracles: the closed-loop state-space response of lft_lower (values, omega = 0 included,
     where the open-loop response is singular), numpy's SVD, and central differences of the
     gradients (step 1e-6 in scaled gains: truncation ~1e-12, round-off ~1e-10, hence rtol 1e-6)."""
-    import synthesis.hinfstruct  # noqa: F401  (the module, not the function of the same name)
-    import sys
-
-    hs = sys.modules["synthesis.hinfstruct"]
+    hs = sys.modules["synthesis.hinfstruct"]  # the module (the package exports a function of that name)
     P = integrator_plant_with_d22()
     st = hs._structure(2, 2, None, None, np.array([[1.0, 0.5], [0.2, 2.0]]))
     omega = np.concatenate([[0.0], np.logspace(-2, 2, 30), [np.inf]])
@@ -302,8 +301,6 @@ def test_evaluator_values_and_jacobian():
 
 
 def test_top_singular_triplet_matches_svd():
-    import sys
-
     hs = sys.modules["synthesis.hinfstruct"]
     rng = np.random.default_rng(3)
     for shape in ((20, 6, 9), (20, 9, 6), (5, 1, 4)):
