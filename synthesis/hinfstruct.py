@@ -26,6 +26,9 @@ slower and did not converge):
   (IPOPT multipliers, small barrier parameter), so they take a few iterations; each adds a
   cluster of frequencies around the peak (:data:`_CLUSTER`), so the gridded optimum approaches
   the exact one and the gains do not depend on the refinement path.
+* a start whose iterate comes within ``join_radius`` of an optimum already certified by an
+  earlier start stops there (:class:`_JoinCallback`, the idea of multi-level single linkage):
+  its record says so and carries the exact norm of its own gain;
 * ``omega = 0`` may be on the grid (the certification adds it for a DC peak): it is evaluated
   from the closed-loop matrices, ``T(0) = D_cl - C_cl A_cl^-1 B_cl``, valid for plants with
   integrators.
@@ -351,11 +354,14 @@ class _Evaluator:
         """``T`` on the grid and the factors ``Tu``, ``Ty`` with ``dT = Tu dK Ty``; ``cl`` are the
         closed-loop matrices of plant ``k`` (:func:`_closed_loop_matrices`) if already known."""
         P11, P12, P21, P22 = self.resp[k]
-        ncon, nmeas = K.shape
+        ncon = K.shape[0]
+        # push-through: K (I - P22 K)^-1 = (I - K P22)^-1 K, so only ncon x ncon systems are
+        # solved: T = P11 + P12 Mi K P21 and (I - P22 K)^-1 P21 = P21 + P22 Mi K P21
         Mi = np.linalg.inv(np.eye(ncon) - K @ P22)  # (n_omega, ncon, ncon)
-        Ty = np.linalg.solve(np.eye(nmeas) - P22 @ K, P21)  # (n_omega, nmeas, nw)
-        T = P11 + P12 @ K @ Ty
+        KP21 = Mi @ (K @ P21)  # (n_omega, ncon, nw)
+        Ty = P21 + P22 @ KP21  # (n_omega, nmeas, nw)
         Tu = P12 @ Mi  # (n_omega, nz, ncon)
+        T = P11 + P12 @ KP21
         if self.has_dc:
             pt = self.parts[k]
             T0, Tu0, Ty0 = self._dc(pt, _closed_loop_matrices(pt, K) if cl is None else cl)
@@ -581,6 +587,51 @@ class _ConstraintCallback(ca.Callback):
         self._jac = _JacCallback(name, self.ev, self.nx, self.nout, opts)
         return self._jac
 
+
+
+class _JoinCallback(ca.Callback):
+    """IPOPT iteration callback: stop once the iterate is within ``r`` of a known local optimum.
+
+    A multi-start search need not converge a start again to an optimum that an earlier start has
+    already found and certified (the idea of multi-level single linkage): the start is recorded
+    as having *joined* it. Closeness is per scaled gain, ``|x - x_k| <= r (|x_k| + 0.1)``.
+    """
+
+    def __init__(self, name, known: list[np.ndarray], nx: int, ng: int, r: float):
+        ca.Callback.__init__(self)
+        self.known, self.nx, self.ng, self.r = known, nx, ng, r
+        self.joined: int | None = None
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx + 1, 1)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng, 1)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        x = np.array(arg[0]).ravel()[: self.nx]
+        for k, xk in enumerate(self.known):
+            if np.all(np.abs(x - xk) <= self.r * (np.abs(xk) + 0.1)):
+                self.joined = k
+                return [1]
+        return [0]
 
 
 #: initial BFGS matrix ``B0 * I``, used for the first step only (then Shanno-Phua rescaling)
@@ -821,10 +872,12 @@ _WARM_OPTIONS = {"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bo
 
 
 def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter, warm: _Warm | None = None,
-               hessian: str = "bfgs"):
+               hessian: str = "bfgs", join: tuple | None = None):
     """One IPOPT solve of the epigraph NLP on the grid of ``ev`` from ``x0``.
 
-    Returns ``(x, iterations, status, warm)`` where ``warm`` holds the final multipliers.
+    ``join = (known optima (scaled x), r)`` stops the solve when the iterate comes within ``r`` of
+    one of them (:class:`_JoinCallback`). Returns ``(x, iterations, status, warm, joined)``:
+    ``warm`` holds the final multipliers, ``joined`` the index of the optimum joined or ``None``.
     """
     nx = st.nx
     cb = _ConstraintCallback("hinf_cons", ev, nx)
@@ -849,6 +902,10 @@ def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter, wa
         opts["ipopt.hessian_approximation"] = "limited-memory"
     else:
         raise ValueError(f"hessian must be 'bfgs' or 'limited-memory', got {hessian!r}")
+    joiner = None
+    if join is not None and join[0]:
+        joiner = _JoinCallback("hinf_join", list(join[0]), nx, ev.n_sigma + len(ev.parts), join[1])
+        opts["iteration_callback"] = joiner
     if warm is not None:
         opts.update({f"ipopt.{k}": v for k, v in _WARM_OPTIONS.items()})
     opts.update({f"ipopt.{k}": v for k, v in (ipopt_opts or {}).items()})
@@ -866,14 +923,15 @@ def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter, wa
     try:
         sol = solver(**args)
     except RuntimeError as exc:  # e.g. a singular loop met inside the callback
-        return x0, 0, f"nlp error: {exc}"[:200], None
+        return x0, 0, f"nlp error: {exc}"[:200], None, None
     stats = solver.stats()
     # IPOPT relaxes bounds by ~1e-8 (bound_relax_factor): clip so that bounds hold exactly
     x = np.clip(np.array(sol["x"]).ravel()[:nx], xl, xu)
     lam_g = np.array(sol["lam_g"]).ravel()
     new_warm = _Warm(ev.omega.copy(), lam_g[: ev.n_sigma].reshape(len(ev.parts), -1),
                      lam_g[ev.n_sigma:], np.array(sol["lam_x"]).ravel(), g_scale)
-    return x, int(stats.get("iter_count", 0)), str(stats.get("return_status", "?")), new_warm
+    joined = None if joiner is None else joiner.joined
+    return x, int(stats.get("iter_count", 0)), str(stats.get("return_status", "?")), new_warm, joined
 
 
 def hinfstruct(
@@ -893,6 +951,7 @@ def hinfstruct(
     max_iter: int = 500,
     ipopt_options: dict | None = None,
     hessian: str = "bfgs",
+    join_radius: float = 0.02,
 ) -> HinfstructResult:
     """Structured H-infinity synthesis of a static gain ``u = K y``.
 
@@ -940,6 +999,11 @@ def hinfstruct(
         Hessian of the Lagrangian: a dense damped BFGS matrix passed to IPOPT as its exact
         Hessian (default; cheap for the few gains of a structured controller), or IPOPT's own
         limited-memory quasi-Newton approximation.
+    join_radius : float
+        A start whose iterate comes within this relative distance of an optimum already found and
+        certified by an earlier start (``|x - x_k| <= r (|x_k| + 0.1)`` per scaled gain) stops
+        there: its record says which start it joined, with the exact norm of its own last gain,
+        not certified. ``0`` converges (and certifies) every start fully.
 
     Returns
     -------
@@ -977,6 +1041,9 @@ def hinfstruct(
         raise ValueError("open-loop plant response is singular on the grid (pole on the grid?)") from None
 
     records: list[StartRecord] = []
+    optima_x: list[np.ndarray] = []  # scaled gains of the certified optima found so far
+    optima_start: list[int] = []
+    join_radius = float(join_radius)
     n_stab_fail = 0
     for i in range(int(starts)):
         t0 = time.perf_counter()
@@ -1000,7 +1067,9 @@ def hinfstruct(
         gamma_ex, gamma_gr = np.inf, np.inf
         warm = None
         while True:
-            x_new, it, status, warm = _solve_nlp(ev, st, x, eps, ipopt_options, max_iter, warm, hessian)
+            join = (optima_x, join_radius) if (warm is None and join_radius > 0) else None
+            x_new, it, status, warm, joined = _solve_nlp(ev, st, x, eps, ipopt_options, max_iter, warm, hessian,
+                                                         join)
             iters += it
             K = st.K(x_new)
             try:
@@ -1016,6 +1085,9 @@ def hinfstruct(
             gamma_ex, w_pk, peaks = _exact_worst(plants, K, nmeas, ncon)
             gamma_gr = float(np.max(ev.sigma(K)))
             certified = gamma_gr >= gamma_ex * (1.0 - tol)
+            if joined is not None and stable:
+                status = f"joined the optimum of start {optima_start[joined]}"
+                break
             if certified or refinements >= max_refine or not stable:
                 break
             # add the exact peak of every plant not resolved by the grid, then re-solve
@@ -1027,6 +1099,9 @@ def hinfstruct(
             refinements += 1
         records.append(StartRecord(i, K0, st.K(xs), K, gamma_ex, gamma_gr, iters, time.perf_counter() - t0,
                                    status, stab_attempts, refinements, bool(certified)))
+        if certified and joined is None and np.isfinite(gamma_ex):
+            optima_x.append(x.copy())
+            optima_start.append(i)
 
     good = [r for r in records if np.isfinite(r.gamma)]
     if not good:

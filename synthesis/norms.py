@@ -134,6 +134,21 @@ def _hamiltonian_iteration(mats, gamma_lb: float, w_lb: float, tol: float, max_i
     return gamma_lb, w_lb, False
 
 
+def _modal_freq_resp(A, B, C, D, omega):
+    """``C (jwI - A)^-1 B + D`` through the eigendecomposition of ``A`` (a few times faster than a
+    solve per frequency on a dense grid); falls back to :func:`freq_resp_matrices` when ``A`` is
+    empty or its eigenvectors are ill-conditioned (``cond > 1e8``). Used only to *locate* peaks."""
+    if A.size == 0 or not np.all(np.isfinite(omega)):
+        return freq_resp_matrices(A, B, C, D, omega)
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e8:
+        return freq_resp_matrices(A, B, C, D, omega)
+    CV = C @ V
+    VB = np.linalg.solve(V, B)
+    r = 1.0 / (1j * omega[:, None] - lam[None, :])  # (n_omega, n)
+    return D[None] + (CV[None] * r[:, None, :]) @ VB[None]
+
+
 def _grid_search(mats, poles, n_grid: int = 800):
     """Dense log grid (plus pole frequencies) and bounded local refinement of the top peaks."""
     wlo, whi = pole_frequency_range(poles)
@@ -141,11 +156,13 @@ def _grid_search(mats, poles, n_grid: int = 800):
     extra = np.concatenate([np.abs(poles), np.abs(np.imag(poles))])
     extra = extra[np.isfinite(extra) & (extra > 0)]
     grid = np.unique(np.concatenate([grid, extra]))
-    sig = sigma_max_of(freq_resp_matrices(*mats, grid))
+    sig = sigma_max_of(_modal_freq_resp(*mats, grid))
     # local maxima (interior) sorted by height; refine the three largest
     idx = [i for i in range(1, grid.size - 1) if sig[i] >= sig[i - 1] and sig[i] >= sig[i + 1]]
     idx = sorted(idx, key=lambda i: -sig[i])[:3]
-    best_g, best_w = float(sig.max()), float(grid[int(np.argmax(sig))])
+    # the dense scan only locates the peaks: every value returned is re-evaluated exactly
+    best_w = float(grid[int(np.argmax(sig))])
+    best_g = _sigma_at(mats, best_w)
     for i in idx:
         lo, hi = np.log10(grid[i - 1]), np.log10(grid[i + 1])
         res = minimize_scalar(

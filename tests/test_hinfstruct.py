@@ -154,6 +154,28 @@ def test_structured_never_below_full_order_and_gamma_is_exact():
     assert len(df) == 3 and {"gamma", "iterations", "time", "status"} <= set(df.columns)
 
 
+
+def test_joining_a_known_optimum_keeps_the_best_and_reports_each_start():
+    """Starts that reach an optimum already certified stop there (join_radius); the best gain and
+    its exact gamma are those of the full multi-start (join_radius=0) to the certification
+    tolerance, and every joined start reports the exact norm of its own gain (never below the
+    best: the best is the minimum over the records)."""
+    P = two_state_plant()
+    full = hinfstruct(P, 2, 1, starts=5, seed=1, join_radius=0.0, tol=1e-5)
+    fast = hinfstruct(P, 2, 1, starts=5, seed=1, join_radius=0.05, tol=1e-5)
+    assert full.success and fast.success
+    assert fast.gamma == pytest.approx(full.gamma, rel=1e-4)
+    np.testing.assert_allclose(fast.K, full.K, rtol=1e-2)
+    joined = [r for r in fast.starts if r.status.startswith("joined")]
+    assert joined, "no start joined: the test does not exercise the mechanism"
+    assert sum(r.iterations for r in fast.starts) < sum(r.iterations for r in full.starts)
+    for r in fast.starts:
+        if np.isfinite(r.gamma):
+            cl = lft_lower(P, r.K, 2, 1)
+            assert r.gamma == pytest.approx(hinf_norm(cl).gamma, rel=1e-12)
+            assert r.gamma >= fast.gamma
+
+
 # ---------------------------------------------------------------------------------------------
 # structure: fixed entries, bounds, multi-model
 # ---------------------------------------------------------------------------------------------
