@@ -333,3 +333,25 @@ def test_top_singular_triplet_matches_svd():
         np.testing.assert_allclose(np.einsum("wpq,wq->wp", T, v1), s1[:, None] * u1, atol=1e-10)
         np.testing.assert_allclose(np.linalg.norm(u1, axis=1), 1.0, rtol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(v1, axis=1), 1.0, rtol=1e-12)
+
+
+def test_refinement_frequencies_cluster_dc_and_infinity():
+    hs = sys.modules["synthesis.hinfstruct"]
+    grid = np.logspace(-1, 1, 5)
+    w = hs._refinement_frequencies([2.0, np.inf, 0.0, np.nan], grid)
+    expected = [2.0] + [2.0 * (1 + sg * r) for r in hs._CLUSTER for sg in (-1, 1)] + [np.inf, 0.0]
+    np.testing.assert_allclose(w, expected, rtol=1e-15)
+
+
+def test_warm_start_multipliers_map_to_the_refined_grid():
+    """Old grid points keep their multipliers (new points get 0, so the sigma multipliers still
+    sum to the old total, which stationarity in gamma fixes to 1 whatever the scale); those of
+    the abscissa and of the gain bounds scale as 1/g_scale."""
+    hs = sys.modules["synthesis.hinfstruct"]
+    old = np.array([0.1, 1.0, 10.0])
+    lam = np.array([[0.2, 0.5, 0.3]])
+    warm = hs._Warm(old, lam, np.array([0.7]), np.array([1.0, -2.0, 0.0]), g_scale=2.0)
+    new = np.array([0.1, 0.5, 1.0, 3.0, 10.0])
+    lam_g, lam_x = warm.multipliers(new, g_scale=4.0)
+    np.testing.assert_allclose(lam_g, [0.2, 0.0, 0.5, 0.0, 0.3, 0.35])
+    np.testing.assert_allclose(lam_x, [0.5, -1.0, 0.0])
