@@ -588,7 +588,6 @@ class _ConstraintCallback(ca.Callback):
         return self._jac
 
 
-
 class _JoinCallback(ca.Callback):
     """IPOPT iteration callback: stop once the iterate is within ``r`` of a known local optimum.
 
@@ -716,6 +715,7 @@ class _BFGSHessian(ca.Callback):
         lam = np.maximum(lam, _BFGS_COND_MIN * lam[-1])
         self.B = (V * lam) @ V.T
 
+
 # --------------------------------------------------------------------------------------------
 # Results
 # --------------------------------------------------------------------------------------------
@@ -808,7 +808,7 @@ class HinfstructResult:
 _CLUSTER = (0.003, 0.01, 0.03)
 
 
-def _refinement_frequencies(peaks, grid: np.ndarray) -> np.ndarray:
+def _refinement_frequencies(peaks) -> np.ndarray:
     """Frequencies to add to the grid for the exact peaks ``peaks`` (rad/s).
 
     A finite peak adds itself and the cluster ``w (1 +- r)``, ``r`` in :data:`_CLUSTER`. A peak
@@ -894,17 +894,13 @@ def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter, wa
         "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
         "ipopt.acceptable_iter": 10, "ipopt.mu_strategy": "adaptive",
     }
-    hess = None
-    if hessian == "bfgs":
-        hess = _BFGSHessian("hinf_hess", ev, nx, ev.n_sigma + len(ev.parts), g_scale)
-        opts["hess_lag"] = hess
-    elif hessian == "limited-memory":
-        opts["ipopt.hessian_approximation"] = "limited-memory"
+    if hessian == "bfgs":  # validated by hinfstruct: else 'limited-memory'
+        opts["hess_lag"] = _BFGSHessian("hinf_hess", ev, nx, cb.nout, g_scale)
     else:
-        raise ValueError(f"hessian must be 'bfgs' or 'limited-memory', got {hessian!r}")
+        opts["ipopt.hessian_approximation"] = "limited-memory"
     joiner = None
     if join is not None and join[0]:
-        joiner = _JoinCallback("hinf_join", list(join[0]), nx, ev.n_sigma + len(ev.parts), join[1])
+        joiner = _JoinCallback("hinf_join", list(join[0]), nx, cb.nout, join[1])
         opts["iteration_callback"] = joiner
     if warm is not None:
         opts.update({f"ipopt.{k}": v for k, v in _WARM_OPTIONS.items()})
@@ -1091,7 +1087,7 @@ def hinfstruct(
             if certified or refinements >= max_refine or not stable:
                 break
             # add the exact peak of every plant not resolved by the grid, then re-solve
-            new_w = np.setdiff1d(_refinement_frequencies(peaks, grid), grid)
+            new_w = np.setdiff1d(_refinement_frequencies(peaks), grid)
             if new_w.size == 0:
                 break
             grid = np.unique(np.concatenate([grid, new_w]))

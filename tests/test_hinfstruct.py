@@ -337,8 +337,7 @@ def test_top_singular_triplet_matches_svd():
 
 def test_refinement_frequencies_cluster_dc_and_infinity():
     hs = sys.modules["synthesis.hinfstruct"]
-    grid = np.logspace(-1, 1, 5)
-    w = hs._refinement_frequencies([2.0, np.inf, 0.0, np.nan], grid)
+    w = hs._refinement_frequencies([2.0, np.inf, 0.0, np.nan])
     expected = [2.0] + [2.0 * (1 + sg * r) for r in hs._CLUSTER for sg in (-1, 1)] + [np.inf, 0.0]
     np.testing.assert_allclose(w, expected, rtol=1e-15)
 
