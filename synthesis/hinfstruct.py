@@ -1023,6 +1023,8 @@ def hinfstruct(
         raise ValueError("starts must be >= 1")
     if hessian not in ("bfgs", "limited-memory"):
         raise ValueError(f"hessian must be 'bfgs' or 'limited-memory', got {hessian!r}")
+    if not (np.isfinite(join_radius) and join_radius >= 0):
+        raise ValueError(f"join_radius must be finite and >= 0, got {join_radius!r}")
     st = _structure(ncon, nmeas, K_fixed, K_bounds, K_scale)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     grid = default_grid(plants) if omega is None else np.asarray(omega, float).ravel()

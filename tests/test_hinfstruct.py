@@ -265,6 +265,12 @@ def test_bad_dimensions_and_data():
         hinfstruct(P, 1, 1, K_fixed=[[1.0]])
     with pytest.raises(ValueError, match="same input/output"):
         hinfstruct([P, two_state_plant()], 1, 1)
+    with pytest.raises(ValueError, match="hessian must be"):
+        hinfstruct(P, 1, 1, hessian="exact")
+    with pytest.raises(ValueError, match="join_radius"):
+        hinfstruct(P, 1, 1, join_radius=-0.1)
+    with pytest.raises(ValueError, match="frequencies >= 0"):
+        hinfstruct(P, 1, 1, omega=[-1.0, 1.0])
 
 
 def test_no_stabilising_gain_gives_failure():
