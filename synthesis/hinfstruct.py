@@ -310,6 +310,14 @@ class _Evaluator:
     ``T(0) = D_cl - C_cl A_cl^-1 B_cl``, because the open-loop response is singular there for
     plants with integrators (a launcher's drift); with it on the grid a closed-loop pole creeping
     to the origin (invisible to a grid starting at ``omega_min > 0``) makes ``T(0)`` large.
+
+    At a gain with an unstable closed loop (spectral abscissa ``>= 0``) the singular values are
+    ``inf``: the H-infinity norm is infinite there while the gridded response is finite and
+    often smaller (an unstable real pole barely shows on the grid). IPOPT takes a non-finite
+    constraint value as an evaluation error and halves the step, so its iterates stay in the
+    stable set instead of crossing it on the infeasible path of the abscissa constraint. On the
+    VEGA legacy problem (9 points x 5 starts) this halved the IPOPT iterations (3120 to 1537)
+    with the same optima.
     """
 
     def __init__(self, parts: list[_Partition], st: _Structure, omega: np.ndarray):
@@ -392,7 +400,10 @@ class _Evaluator:
             ab.append(a_)
             gab.append(g_)
             T, Tu, Ty = self._closed_loop_grid(k, K, cl)
-            if not np.all(np.isfinite(T)):  # singular A_cl at omega = 0: an evaluation error
+            # An unstable loop (infinite norm; the grid does not see it, e.g. a real pole through
+            # the origin) or a singular A_cl at omega = 0: an evaluation error, so that IPOPT's
+            # line search cuts the step back and every iterate stays stable.
+            if a_ >= 0.0 or not np.all(np.isfinite(T)):
                 vals.append(np.full(T.shape[0], np.inf))
                 jacs.append(np.zeros((T.shape[0], st.nx)))
                 continue
@@ -882,14 +893,16 @@ def _solve_nlp(ev: _Evaluator, st: _Structure, x0, eps, ipopt_opts, max_iter, wa
     nx = st.nx
     cb = _ConstraintCallback("hinf_cons", ev, nx)
     sig0 = ev.values(x0)[: ev.n_sigma]
+    if not np.all(np.isfinite(sig0)):  # callers pass stable points; never start on an error
+        return x0, 0, "nlp error: the starting point is not a stable loop", None, None
     g_scale = max(float(np.max(sig0)), 1e-12)
     X = ca.MX.sym("x", nx)
     G = ca.MX.sym("g")
     c = cb(X)
     cons = ca.vertcat(c[: ev.n_sigma] / g_scale - G, c[ev.n_sigma:])
     opts = {
-        # an evaluation error (inf: A_cl singular at omega = 0) makes IPOPT cut the step back,
-        # which is the intended handling: CasADi need not print a warning for it
+        # an evaluation error (inf: unstable loop, or A_cl singular at omega = 0) makes IPOPT cut
+        # the step back, which is the intended handling: CasADi need not print a warning for it
         "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "show_eval_warnings": False,
         "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
         "ipopt.acceptable_iter": 10, "ipopt.mu_strategy": "adaptive",

@@ -328,6 +328,30 @@ def test_evaluator_values_and_jacobian():
     np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8 * np.max(np.abs(J)))
 
 
+def test_evaluator_unstable_loop_is_an_evaluation_error():
+    """At a gain with an unstable closed loop the norm is infinite: the constraint values are
+    inf (IPOPT then cuts the step back), although the gridded response itself is finite."""
+    hs = sys.modules["synthesis.hinfstruct"]
+    P = integrator_plant_with_d22()
+    st = hs._structure(2, 2, None, None, None)
+    omega = np.logspace(-2, 2, 30)
+    ev = hs._Evaluator([hs._partition(P, 2, 2)], st, omega)
+    rng = np.random.default_rng(0)
+    n_unstable = 0
+    for _ in range(40):
+        x = 2.0 * rng.standard_normal(4)
+        K = st.K(x)
+        a = np.max(np.linalg.eigvals(lft_lower(P, K, 2, 2).A).real)
+        vals = ev.values(x)
+        if a >= 0:
+            n_unstable += 1
+            assert np.all(np.isinf(vals[:-1]))
+            assert np.all(np.isfinite(ev.sigma(K)))  # the grid alone would not see it
+        else:
+            assert np.all(np.isfinite(vals))
+    assert 0 < n_unstable < 40  # both cases exercised
+
+
 def test_top_singular_triplet_matches_svd():
     hs = sys.modules["synthesis.hinfstruct"]
     rng = np.random.default_rng(3)
