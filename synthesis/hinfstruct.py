@@ -278,27 +278,52 @@ def _random_start(st: _Structure, rng: np.random.Generator) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
+#: relative shift of the inverse iteration of :func:`_top_singular_triplet`: above the rounding
+#: error of the computed eigenvalue (~n eps), so that ``shift I - Gram`` stays positive definite,
+#: and small, so that one step amplifies the top eigenvector by ``gap / shift`` (1e6 for a
+#: relative gap of 1e-6 to the second singular value)
+_INV_SHIFT = 1e-12
+
+
 def _top_singular_triplet(T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Largest singular value and its unit singular vectors ``(s1, u1, v1)`` of a ``(n, p, q)`` stack.
 
-    From the Hermitian eigenproblem of the smaller Gram matrix (``T T^H`` or ``T^H T``), about
-    twice as fast as a stacked SVD for the small matrices here; ``s1 = sqrt(lambda_max)`` is
-    accurate to machine precision relative to ``s1`` (``lambda_max = ||T||^2``). For ``s1 = 0``
-    the vectors are zero (the gradient is then taken as zero).
+    ``s1 = sqrt(lambda_max)`` of the smaller Gram matrix ``M`` (``T T^H`` or ``T^H T``; accurate to
+    machine precision relative to ``s1``), and its eigenvector by one step of inverse iteration
+    with the shift ``lambda_max (1 + 1e-12)``, which is above the spectrum so that the shifted
+    matrix is positive definite. Eigenvalues only plus one batched solve cost about 0.7 of a
+    batched ``eigh`` for the 6 x 6 Gram matrices of the VEGA problem (measured); ``eigh`` remains
+    the fallback if the solve fails. For ``s1 = 0`` the vectors are zero (zero gradient).
     """
     Th = np.conj(np.swapaxes(T, 1, 2))
-    if T.shape[1] <= T.shape[2]:
-        lam, U = np.linalg.eigh(T @ Th)
-        s1 = np.sqrt(np.maximum(lam[:, -1], 0.0))
-        u1 = U[:, :, -1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            v1 = np.where(s1[:, None] > 0, np.einsum("wqp,wp->wq", Th, u1) / s1[:, None], 0.0)
-    else:
-        lam, V = np.linalg.eigh(Th @ T)
-        s1 = np.sqrt(np.maximum(lam[:, -1], 0.0))
-        v1 = V[:, :, -1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u1 = np.where(s1[:, None] > 0, np.einsum("wpq,wq->wp", T, v1) / s1[:, None], 0.0)
+    left = T.shape[1] <= T.shape[2]
+    M = T @ Th if left else Th @ T
+    lam = np.maximum(np.linalg.eigvalsh(M)[:, -1], 0.0)
+    n = M.shape[1]
+    # start vector: the column of M with the largest norm (it has a component along the top
+    # eigenvector unless M = 0)
+    j = np.argmax(np.einsum("wij,wij->wj", M.conj(), M).real, axis=1)
+    b = np.take_along_axis(M, j[:, None, None], axis=2)  # (n_omega, n, 1)
+    shifted = (lam * (1.0 + _INV_SHIFT) + np.finfo(float).tiny)[:, None, None] * np.eye(n) - M
+    try:
+        with np.errstate(all="ignore"):
+            z = np.linalg.solve(shifted, b)[:, :, 0]
+            z = z / np.linalg.norm(z, axis=1)[:, None]
+        ok = np.all(np.isfinite(z), axis=1) | (lam == 0.0)
+    except np.linalg.LinAlgError:
+        ok = np.zeros(lam.size, bool)
+    if not np.all(ok):
+        bad = ~ok
+        z = np.array(z) if "z" in locals() else np.zeros((lam.size, n), complex)
+        z[bad] = np.linalg.eigh(M[bad])[1][:, :, -1]
+    s1 = np.sqrt(lam)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if left:
+            u1 = np.where(s1[:, None] > 0, z, 0.0)
+            v1 = np.where(s1[:, None] > 0, np.einsum("wqp,wp->wq", Th, z) / s1[:, None], 0.0)
+        else:
+            v1 = np.where(s1[:, None] > 0, z, 0.0)
+            u1 = np.where(s1[:, None] > 0, np.einsum("wpq,wq->wp", T, z) / s1[:, None], 0.0)
     return s1, u1, v1
 
 
@@ -332,7 +357,9 @@ class _Evaluator:
             with np.errstate(all="raise"):
                 H = freq_resp_matrices(pt.A, B, C, D, w_ol)
             nw, nz = pt.nw, pt.nz
-            self.resp.append((H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:]))
+            # contiguous blocks: batched matmuls on strided views cost 2-3x more (measured)
+            self.resp.append(tuple(np.ascontiguousarray(b) for b in
+                                   (H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:])))
         self._key = None
 
     @property
@@ -437,9 +464,17 @@ def _abscissa_grad(pt: _Partition, cl, st: _Structure) -> tuple[float, np.ndarra
     if pt.A.size == 0:
         return -1.0, np.zeros(st.nx)
     Acl, _, _, _, Mi, Ni = cl
-    lam, vl, vr = _eig_lr(Acl)
+    lam, V = np.linalg.eig(Acl)
     k = int(np.argmax(lam.real))
-    return float(lam[k].real), st.grad_x(_eig_real_grad(pt, Mi, Ni, vl[:, k], vr[:, k]))
+    # left eigenvector: w^H = row k of V^-1, so that w^H v = 1 (cheaper than LAPACK's left
+    # vectors of all eigenvalues, which only this one needs)
+    try:
+        w = np.linalg.solve(V.T, np.eye(lam.size)[k]).conj()
+    except np.linalg.LinAlgError:  # defective: fall back on LAPACK's left eigenvector
+        lam, vl, V = _eig_lr(Acl)
+        k = int(np.argmax(lam.real))
+        w = vl[:, k]
+    return float(lam[k].real), st.grad_x(_eig_real_grad(pt, Mi, Ni, w, V[:, k]))
 
 
 def _eig_real_grad(pt: _Partition, Mi, Ni, w, v) -> np.ndarray:
@@ -562,8 +597,14 @@ class _JacCallback(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.nout, self.nx)
 
-    def eval(self, arg):
-        return [ca.DM(self.ev.jacobian(np.array(arg[0]).ravel()))]
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        # copy-free: the dense (nout, nx) Jacobian in column-major order
+        x = np.frombuffer(arg[0], dtype=np.float64)
+        np.frombuffer(res[0], dtype=np.float64)[:] = self.ev.jacobian(x).ravel(order="F")
+        return 0
 
 
 class _ConstraintCallback(ca.Callback):
@@ -588,8 +629,14 @@ class _ConstraintCallback(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.nout, 1)
 
-    def eval(self, arg):
-        return [ca.DM(self.ev.values(np.array(arg[0]).ravel()))]
+    def has_eval_buffer(self):
+        # copy-free evaluation on the raw buffers: the DM conversions of eval() cost about 10 %
+        # of a VEGA tuning (measured)
+        return True
+
+    def eval_buffer(self, arg, res):
+        np.frombuffer(res[0], dtype=np.float64)[:] = self.ev.values(np.frombuffer(arg[0], dtype=np.float64))
+        return 0
 
     def has_jacobian(self, *args):
         return True
@@ -688,9 +735,7 @@ class _BFGSHessian(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.upper(self.nx + 1)
 
-    def eval(self, arg):
-        x = np.array(arg[0]).ravel()[: self.nx]
-        lam = np.array(arg[3]).ravel()
+    def _hessian(self, x: np.ndarray, lam: np.ndarray) -> np.ndarray:
         lam = np.concatenate([lam[: self.ev.n_sigma] / self.g_scale, lam[self.ev.n_sigma:]])
         J = self.ev.jacobian(x).copy()
         if self.B is None:
@@ -700,7 +745,19 @@ class _BFGSHessian(ca.Callback):
         self._x, self._J = x.copy(), J
         H = np.zeros((self.nx + 1, self.nx + 1))
         H[: self.nx, : self.nx] = self.B
-        return [ca.triu(ca.DM(H))]
+        return H
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        H = self._hessian(np.frombuffer(arg[0], dtype=np.float64)[: self.nx],
+                          np.frombuffer(arg[3], dtype=np.float64))
+        # nonzeros of the upper triangle in column-major order: column j holds rows 0..j
+        rows, cols = np.triu_indices(self.nx + 1)
+        order = np.lexsort((rows, cols))
+        np.frombuffer(res[0], dtype=np.float64)[:] = H[rows[order], cols[order]]
+        return 0
 
     def _update(self, s: np.ndarray, y: np.ndarray) -> None:
         if not np.all(np.isfinite(y)) or np.linalg.norm(s) <= 1e-14 * (1.0 + np.linalg.norm(self._x)):

@@ -363,6 +363,20 @@ def test_top_singular_triplet_matches_svd():
         np.testing.assert_allclose(np.einsum("wpq,wq->wp", T, v1), s1[:, None] * u1, atol=1e-10)
         np.testing.assert_allclose(np.linalg.norm(u1, axis=1), 1.0, rtol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(v1, axis=1), 1.0, rtol=1e-12)
+    # edge cases of the inverse iteration: a zero matrix (zero vectors), a repeated largest
+    # singular value (any unit vector of its subspace) and a relative gap of 1e-7 to the second
+    Q1, _ = np.linalg.qr(rng.standard_normal((6, 6)) + 1j * rng.standard_normal((6, 6)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((9, 9)) + 1j * rng.standard_normal((9, 9)))
+    T = np.zeros((3, 6, 9), complex)
+    T[1] = Q1[:, :6] @ np.diag([2.0, 2.0, 1.0, 0.5, 0.1, 0.0]) @ Q2[:, :6].conj().T
+    T[2] = Q1[:, :6] @ np.diag([2.0, 2.0 * (1 - 1e-7), 1.0, 0.5, 0.1, 0.0]) @ Q2[:, :6].conj().T
+    s1, u1, v1 = hs._top_singular_triplet(T)
+    np.testing.assert_allclose(s1, [0.0, 2.0, 2.0], rtol=1e-14, atol=0)
+    assert np.all(u1[0] == 0) and np.all(v1[0] == 0)
+    np.testing.assert_allclose(np.einsum("wpq,wq->wp", T[1:], v1[1:]), 2.0 * u1[1:], atol=1e-10)
+    np.testing.assert_allclose(np.linalg.norm(u1[1:], axis=1), 1.0, rtol=1e-12)
+    # gap 1e-7 vs the shift 1e-12: the second singular vector is damped by ~1e-5 in one step
+    assert abs(np.vdot(Q2[:, 0], v1[2])) > 1 - 1e-8
 
 
 def test_refinement_frequencies_cluster_dc_and_infinity():
