@@ -327,6 +327,24 @@ def _top_singular_triplet(T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return s1, u1, v1
 
 
+#: singular values of the stacked open-loop blocks below this fraction of the largest (per
+#: frequency) are round-off: on the VEGA plant the kept ones are >= 1e-5 and the dropped ones
+#: <= 1e-18 of the largest
+_RANK_RTOL = 1e-12
+
+
+def _range_basis(M: np.ndarray) -> np.ndarray | None:
+    """Orthonormal bases ``Q`` (shape ``(n, p, r)``) of the column spaces of a ``(n, p, q)`` stack,
+    with one ``r`` for the whole stack (the largest numerical rank, rtol :data:`_RANK_RTOL`);
+    ``None`` if there is no reduction (``r = p``)."""
+    if M.shape[0] == 0 or M.shape[1] == 0 or M.shape[2] == 0:
+        return None
+    U, sv, _ = np.linalg.svd(M, full_matrices=False)
+    r = int(np.max(np.sum(sv > _RANK_RTOL * sv[:, :1], axis=1)))
+    r = max(r, 1)
+    return None if r >= M.shape[1] else np.ascontiguousarray(U[:, :, :r])
+
+
 class _Evaluator:
     """Gridded singular values and spectral abscissae of all closed loops, with gradients in x.
 
@@ -343,6 +361,13 @@ class _Evaluator:
     stable set instead of crossing it on the infeasible path of the abscissa constraint. On the
     VEGA legacy problem (9 points x 5 starts) this halved the IPOPT iterations (3120 to 1537)
     with the same optima.
+
+    Exact reduction: the columns of ``T(jw)`` lie in the range of ``[P11 P12](jw)`` and its rows
+    in the row space of ``[P11; P21](jw)``, whatever ``K``. With orthonormal bases ``Q_w``, ``Z_w``
+    of these spaces (SVD once per grid), ``T = Q (Q^H T Z) Z^H`` has the singular values of the
+    smaller ``Q^H T Z``, which is what is evaluated. The VEGA design plant's 6 x 9 closed loop
+    reduces to 3 x 6 (commands and sensor noises enter alike), so the Gram eigenproblems are
+    3 x 3 instead of 6 x 6.
     """
 
     def __init__(self, parts: list[_Partition], st: _Structure, omega: np.ndarray):
@@ -357,9 +382,16 @@ class _Evaluator:
             with np.errstate(all="raise"):
                 H = freq_resp_matrices(pt.A, B, C, D, w_ol)
             nw, nz = pt.nw, pt.nz
+            P11, P12, P21, P22 = H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:]
+            Q = _range_basis(H[:, :nz, :])  # range of [P11 P12]
+            Z = _range_basis(np.conj(np.swapaxes(H[:, :, :nw], 1, 2)))  # row space of [P11; P21]
+            if Q is not None:
+                Qh = np.conj(np.swapaxes(Q, 1, 2))
+                P11, P12 = Qh @ P11, Qh @ P12
+            if Z is not None:
+                P11, P21 = P11 @ Z, P21 @ Z
             # contiguous blocks: batched matmuls on strided views cost 2-3x more (measured)
-            self.resp.append(tuple(np.ascontiguousarray(b) for b in
-                                   (H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:])))
+            self.resp.append(tuple(np.ascontiguousarray(b) for b in (P11, P12, P21, P22)))
         self._key = None
 
     @property
@@ -386,8 +418,14 @@ class _Evaluator:
         return T0[None], ((pt.D12 - Y @ pt.B2) @ Mi)[None], (Ni @ (pt.D21 - pt.C2 @ X))[None]
 
     def _closed_loop_grid(self, k: int, K: np.ndarray, cl=None):
-        """``T`` on the grid and the factors ``Tu``, ``Ty`` with ``dT = Tu dK Ty``; ``cl`` are the
-        closed-loop matrices of plant ``k`` (:func:`_closed_loop_matrices`) if already known."""
+        """``T`` on the grid and the factors ``Tu``, ``Ty`` with ``dT = Tu dK Ty``, as a list of
+        chunks ``(T, Tu, Ty)`` in grid order (``omega = 0`` first, unreduced, then the reduced
+        open-loop grid); ``cl`` are the closed-loop matrices of plant ``k``
+        (:func:`_closed_loop_matrices`) if already known."""
+        chunks = []
+        if self.has_dc:
+            pt = self.parts[k]
+            chunks.append(self._dc(pt, _closed_loop_matrices(pt, K) if cl is None else cl))
         P11, P12, P21, P22 = self.resp[k]
         ncon = K.shape[0]
         # push-through: K (I - P22 K)^-1 = (I - K P22)^-1 K, so only ncon x ncon systems are
@@ -397,21 +435,20 @@ class _Evaluator:
         Ty = P21 + P22 @ KP21  # (n_omega, nmeas, nw)
         Tu = P12 @ Mi  # (n_omega, nz, ncon)
         T = P11 + P12 @ KP21
-        if self.has_dc:
-            pt = self.parts[k]
-            T0, Tu0, Ty0 = self._dc(pt, _closed_loop_matrices(pt, K) if cl is None else cl)
-            T, Tu, Ty = (np.concatenate([a, b]) for a, b in ((T0, T), (Tu0, Tu), (Ty0, Ty)))
-        return T, Tu, Ty
+        chunks.append((T, Tu, Ty))
+        return chunks
 
     def sigma(self, K: np.ndarray) -> np.ndarray:
         """Shape ``(n_plants, n_omega)``; no gradient."""
         out = []
         for k in range(len(self.parts)):
-            T = self._closed_loop_grid(k, K)[0]
-            s = np.full(T.shape[0], np.inf)
-            fin = np.all(np.isfinite(T), axis=(1, 2))
-            s[fin] = sigma_max_of(T[fin])
-            out.append(s)
+            sk = []
+            for T, _, _ in self._closed_loop_grid(k, K):
+                s = np.full(T.shape[0], np.inf)
+                fin = np.all(np.isfinite(T), axis=(1, 2))
+                s[fin] = sigma_max_of(T[fin])
+                sk.append(s)
+            out.append(np.concatenate(sk))
         return np.array(out)
 
     def _compute(self, x: np.ndarray) -> None:
@@ -426,20 +463,21 @@ class _Evaluator:
             a_, g_ = _abscissa_grad(pt, cl, st)
             ab.append(a_)
             gab.append(g_)
-            T, Tu, Ty = self._closed_loop_grid(k, K, cl)
+            chunks = self._closed_loop_grid(k, K, cl)
             # An unstable loop (infinite norm; the grid does not see it, e.g. a real pole through
             # the origin) or a singular A_cl at omega = 0: an evaluation error, so that IPOPT's
             # line search cuts the step back and every iterate stays stable.
-            if a_ >= 0.0 or not np.all(np.isfinite(T)):
-                vals.append(np.full(T.shape[0], np.inf))
-                jacs.append(np.zeros((T.shape[0], st.nx)))
+            if a_ >= 0.0 or not all(np.all(np.isfinite(c[0])) for c in chunks):
+                vals.append(np.full(self.omega.size, np.inf))
+                jacs.append(np.zeros((self.omega.size, st.nx)))
                 continue
-            s1, u1, v1 = _top_singular_triplet(T)
-            a = np.einsum("wz,wzc->wc", u1.conj(), Tu)
-            b = np.einsum("wyn,wn->wy", Ty, v1)
-            G = np.real(a[:, :, None] * b[:, None, :])
-            vals.append(s1)
-            jacs.append(st.grad_x(G))
+            for T, Tu, Ty in chunks:
+                s1, u1, v1 = _top_singular_triplet(T)
+                a = np.einsum("wz,wzc->wc", u1.conj(), Tu)
+                b = np.einsum("wyn,wn->wy", Ty, v1)
+                G = np.real(a[:, :, None] * b[:, None, :])
+                vals.append(s1)
+                jacs.append(st.grad_x(G))
         self._vals = np.concatenate(vals + [np.array(ab)])
         self._jac = np.vstack(jacs + [np.array(gab)])
         self._key = key

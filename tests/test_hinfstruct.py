@@ -328,6 +328,37 @@ def test_evaluator_values_and_jacobian():
     np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8 * np.max(np.abs(J)))
 
 
+def test_evaluator_exact_subspace_reduction():
+    """A plant whose disturbance inputs enter alike (a command and a sensor noise, as on the VEGA
+    plant) and whose performance outputs are dependent: the evaluator works on the reduced
+    closed loop Q^H T Z, with the singular values and gradients of the full one (oracles: SVD of
+    lft_lower's response, central differences as in test_evaluator_values_and_jacobian)."""
+    hs = sys.modules["synthesis.hinfstruct"]
+    P0 = integrator_plant_with_d22()  # 2 w, 2 u, 3 z, 2 y
+    A, B, C, D = P0.A, P0.B, P0.C, P0.D
+    nw, nz = 2, 3
+    # inputs: w1, w2, w3 = -2 w1 (dependent), then the controls; outputs: z1..z3, z4 = z1 + z2
+    B = np.hstack([B[:, :nw], -2.0 * B[:, :1], B[:, nw:]])
+    D = np.hstack([D[:, :nw], -2.0 * D[:, :1], D[:, nw:]])
+    C = np.vstack([C[:nz], C[:1] + C[1:2], C[nz:]])
+    D = np.vstack([D[:nz], D[:1] + D[1:2], D[nz:]])
+    P = control.ss(A, B, C, D)
+    st = hs._structure(2, 2, None, None, None)
+    omega = np.concatenate([[0.0], np.logspace(-2, 2, 25), [np.inf]])
+    ev = hs._Evaluator([hs._partition(P, 2, 2)], st, omega)
+    P11r = ev.resp[0][0]
+    assert P11r.shape[1:] == (3, 2)  # 4 x 3 reduced to 3 x 2
+    x = np.array([0.3, -0.4, 0.2, 0.1])
+    cl = lft_lower(P, st.K(x), 2, 2)
+    assert np.max(np.linalg.eigvals(cl.A).real) < 0
+    H = np.array([cl(1j * w) if np.isfinite(w) else cl.D for w in omega])
+    np.testing.assert_allclose(ev.values(x)[:-1], np.linalg.svd(H, compute_uv=False)[:, 0], rtol=1e-10)
+    J = ev.jacobian(x)
+    h = 1e-6
+    Jfd = np.column_stack([(ev.values(x + h * e) - ev.values(x - h * e)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8 * np.max(np.abs(J)))
+
+
 def test_evaluator_unstable_loop_is_an_evaluation_error():
     """At a gain with an unstable closed loop the norm is infinite: the constraint values are
     inf (IPOPT then cuts the step back), although the gridded response itself is finite."""
