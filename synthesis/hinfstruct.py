@@ -835,7 +835,8 @@ class StartRecord:
     ``gamma_grid`` its gridded lower bound; ``iterations`` the total IPOPT iterations over the
     certification re-solves; ``stab_attempts`` the stabilising-phase attempts (0 if the random
     start was already stable); ``K_stab`` the gain after the stabilising phase (``K0`` if none was
-    needed); ``status`` the last IPOPT status or the failure reason.
+    needed); ``status`` the last IPOPT status or the failure reason; ``omega_peak`` the frequency
+    (rad/s) of the exact norm of the worst plant (``nan`` if it failed).
     """
 
     index: int
@@ -850,6 +851,7 @@ class StartRecord:
     stab_attempts: int
     refinements: int
     certified: bool
+    omega_peak: float = np.nan
 
 
 @dataclass(frozen=True)
@@ -894,7 +896,7 @@ class HinfstructResult:
         for r in self.starts:
             rows.append({
                 "start": r.index, "gamma": r.gamma, "gamma_grid": r.gamma_grid,
-                "iterations": r.iterations, "time": r.time, "status": r.status,
+                "omega_peak": r.omega_peak, "iterations": r.iterations, "time": r.time, "status": r.status,
                 "stab_attempts": r.stab_attempts, "refinements": r.refinements,
                 "certified": r.certified, "K0": r.K0.ravel().tolist(),
                 "K_stab": r.K_stab.ravel().tolist(), "K": r.K.ravel().tolist(),
@@ -1204,7 +1206,7 @@ def hinfstruct(
             ev = _Evaluator(parts, st, grid)
             refinements += 1
         records.append(StartRecord(i, K0, st.K(xs), K, gamma_ex, gamma_gr, iters, time.perf_counter() - t0,
-                                   status, stab_attempts, refinements, bool(certified)))
+                                   status, stab_attempts, refinements, bool(certified), float(w_pk)))
         if certified and joined is None and np.isfinite(gamma_ex):
             optima_x.append(x.copy())
             optima_start.append(i)
@@ -1216,8 +1218,9 @@ def hinfstruct(
                                 f"no stabilising gain found from {starts} starts "
                                 f"({n_stab_fail} stabilisation failures)", records, grid)
     best = min(good, key=lambda r: r.gamma)
-    # Re-evaluate the best gain on the final grid and exactly (the grid may have grown after it).
-    gamma_ex, w_pk, _ = _exact_worst(plants, best.K, nmeas, ncon)
+    # Re-evaluate the best gain on the final grid (it may have grown after this start); its exact
+    # norm is the one in its record (same gain).
+    gamma_ex, w_pk = best.gamma, best.omega_peak
     gamma_gr = float(np.max(_Evaluator(parts, st, grid).sigma(best.K)))
     certified = gamma_gr >= gamma_ex * (1.0 - tol)
     msg = (f"best of {starts} starts: gamma = {gamma_ex:.6g} (exact), grid bound {gamma_gr:.6g}; "

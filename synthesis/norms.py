@@ -75,7 +75,17 @@ def sigma_max_grid(sys: control.StateSpace, omega: np.ndarray) -> np.ndarray:
 
 
 def _sigma_at(mats, w: float) -> float:
-    return float(sigma_max_of(freq_resp_matrices(*mats, np.array([w])))[0])
+    """``sigma_max(G(j w))`` at one frequency (``inf``: ``D``); a direct solve, without the
+    batching overhead of :func:`freq_resp_matrices` (half its time for one point, measured)."""
+    A, B, C, D = mats
+    if A.size == 0 or not np.isfinite(w):
+        G = D
+    else:
+        G = D + C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B)
+    if G.size == 0:
+        return 0.0
+    return float(np.sqrt(max(np.linalg.eigvalsh(G @ G.conj().T if G.shape[0] <= G.shape[1] else G.conj().T @ G)[-1],
+                             0.0)))
 
 
 def _imag_axis_freqs(A, B, C, D, gamma: float, rtol: float = 1e-7) -> np.ndarray:
