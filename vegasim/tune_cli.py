@@ -27,12 +27,24 @@ def _baseline(m):
     return baseline_gains(m), baseline_schedule(m)
 
 
-def _job(args):
-    mission_name, t, wdict, wind, starts, seed, Kb, calibrate = args
+#: the mission of a worker process, loaded once by :func:`_init_worker`: a new Mission object
+#: rebuilds its symbolic model and trajectory (about 1.2 s, measured), which per job made the
+#: 2-worker schedule slower than one process
+_WORKER_MISSION = None
+
+
+def _init_worker(mission_name: str) -> None:
+    global _WORKER_MISSION
     import vegasim
+
+    _WORKER_MISSION = vegasim.load_mission(mission_name)
+
+
+def _job(args, mission=None):
+    t, wdict, wind, starts, seed, Kb, calibrate = args
     from .design import DesignWeights, calibrate_point, tune_point
 
-    m = vegasim.load_mission(mission_name)
+    m = mission if mission is not None else _WORKER_MISSION
     w = DesignWeights.from_dict(wdict) if wdict is not None else None
     if calibrate:
         c = calibrate_point(m, t, Kb, weights0=w, starts=starts, seed=seed)
@@ -48,18 +60,22 @@ def tune_schedule(mission_name: str, times, weights: dict, wind=None, starts=5, 
     calibration), ``gamma_exact`` the exact norm."""
     from tqdm import tqdm
 
-    jobs = [(mission_name, float(t), weights[float(t)].to_dict() if weights.get(float(t)) is not None else None,
+    jobs = [(float(t), weights[float(t)].to_dict() if weights.get(float(t)) is not None else None,
              wind, starts, seed, None if K_baseline is None else K_baseline[float(t)], calibrate) for t in times]
     rows = []
     bar = tqdm(total=len(jobs), desc="design points", disable=not progress)
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                                 initargs=(mission_name,)) as ex:
             for r in ex.map(_job, jobs):
                 rows.append(r)
                 bar.update()
     else:
+        import vegasim
+
+        m = vegasim.load_mission(mission_name)
         for j in jobs:
-            rows.append(_job(j))
+            rows.append(_job(j, m))
             bar.update()
     bar.close()
     df = pd.DataFrame([{"t": t, **dict(zip(("Kp", "Kd", "Kz", "Kzd"), K)), "gamma": g, "gamma_exact": ge,
