@@ -108,11 +108,18 @@ def _partition(P: control.StateSpace, nmeas: int, ncon: int) -> _Partition:
 def _static_lft_gain(pt: _Partition, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``L = (I - K D22)^-1 K`` and the two inverses used in gradients; error if ill-posed."""
     ncon, nmeas = K.shape
+    if not pt.D22.any():  # strictly proper from u to y (the usual case): no inverse needed
+        return K, np.eye(ncon), np.eye(nmeas)
     M = np.eye(ncon) - K @ pt.D22
     N = np.eye(nmeas) - pt.D22 @ K
-    if np.linalg.cond(M) > 1e12:
+    try:
+        Mi = np.linalg.inv(M)
+        # infinity-norm condition number (cheaper than the 2-norm one of np.linalg.cond)
+        cond = np.linalg.norm(M, np.inf) * np.linalg.norm(Mi, np.inf)
+    except np.linalg.LinAlgError:
+        cond = np.inf
+    if not cond <= 1e12:
         raise ValueError("ill-posed feedback loop: I - D22 K is (numerically) singular")
-    Mi = np.linalg.inv(M)
     Ni = np.linalg.inv(N)
     return Mi @ K, Mi, Ni
 
@@ -758,6 +765,10 @@ class _BFGSHessian(ca.Callback):
         self.B = None
         self._scaled = False
         self._x = self._J = None
+        # nonzeros of the upper triangle in column-major order: column j holds rows 0..j
+        rows, cols = np.triu_indices(nx + 1)
+        order = np.lexsort((rows, cols))
+        self._triu = (rows[order], cols[order])
         self.construct(name, {})
 
     def get_n_in(self):
@@ -791,10 +802,7 @@ class _BFGSHessian(ca.Callback):
     def eval_buffer(self, arg, res):
         H = self._hessian(np.frombuffer(arg[0], dtype=np.float64)[: self.nx],
                           np.frombuffer(arg[3], dtype=np.float64))
-        # nonzeros of the upper triangle in column-major order: column j holds rows 0..j
-        rows, cols = np.triu_indices(self.nx + 1)
-        order = np.lexsort((rows, cols))
-        np.frombuffer(res[0], dtype=np.float64)[:] = H[rows[order], cols[order]]
+        np.frombuffer(res[0], dtype=np.float64)[:] = H[self._triu]
         return 0
 
     def _update(self, s: np.ndarray, y: np.ndarray) -> None:
