@@ -4,7 +4,8 @@ Run as a script (not a timed test)::
 
     python benchmarks/bench_tune.py [--weights results/tune/legacy/weights.json] | tee results/tune/bench_tune.log
 
-1. one design point (t = 50 s), 5 random starts, certified (target <= 2 s);
+1. one design point (t = 50 s), 5 random starts, certified (target <= 2 s), timed in rounds
+   interleaved with the peer (3), the minimum over the rounds reported for each;
 2. the 9-point schedule on 2 worker processes (target <= 20 s);
 3. the Python peer at t = 50 s: scipy Nelder-Mead on the exact norm (``control.linfnorm``,
    ``+inf`` for unstable closed loops) from the same random starts (target: hinfstruct 10x faster,
@@ -47,6 +48,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--weights", default=str(ROOT / "results/tune/legacy/weights.json"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=3, help="timing rounds (the minimum is reported)")
     a = ap.parse_args()
     m = vegasim.load_mission("vv05-like")
     Kb, src = _baseline_gains(m)
@@ -60,13 +62,27 @@ def main() -> None:
     print(f"weights: {wsrc}")
     t = 50.0
     tune_point(m, t, W[t], starts=1, seed=123)  # warm-up (IPOPT loading) not timed
-    t0 = time.perf_counter()
-    tp = tune_point(m, t, W[t], starts=5, seed=0)
-    t_one = time.perf_counter() - t0
+    P = design_plant(m, t, W[t])
+    # Rounds interleave hinfstruct and the two Nelder-Mead peers, and every time reported is the
+    # minimum over the rounds (as timeit does): this machine's speed drifts by up to 2x within
+    # minutes, which a single run of each, seconds apart, turns into ratio noise.
+    times = {"hinfstruct": [], "random starts": [], "stabilised starts": []}
+    peers = {}
+    for _ in range(a.rounds):
+        t0 = time.perf_counter()
+        tp = tune_point(m, t, W[t], starts=5, seed=0)
+        times["hinfstruct"].append(time.perf_counter() - t0)
+        for label, K0s in (("random starts", [r.K0 for r in tp.result.starts]),
+                           ("stabilised starts", [r.K_stab for r in tp.result.starts])):
+            t0 = time.perf_counter()
+            peers[label] = nelder_mead_peer(P, K0s)
+            times[label].append(time.perf_counter() - t0)
+    t_one = min(times["hinfstruct"])
     print("\n== one point, t = 50 s, 5 random starts (hinfstruct, certified) ==")
     print(tp.result.to_pandas()[["gamma", "gamma_grid", "iterations", "time", "refinements", "certified",
                                   "status"]].to_string())
-    print(f"K = {np.round(tp.K, 6)}, gamma exact = {tp.gamma:.6f}, time {t_one:.2f} s (target <= 2 s)")
+    print(f"K = {np.round(tp.K, 6)}, gamma exact = {tp.gamma:.6f}, time {t_one:.2f} s (target <= 2 s; "
+          f"min of {a.rounds} rounds: " + ", ".join(f"{x:.2f}" for x in times["hinfstruct"]) + " s)")
 
     t0 = time.perf_counter()
     df = tune_schedule("vv05-like", m.design_points, W, starts=5, seed=0, workers=a.workers, progress=False)
@@ -79,18 +95,16 @@ def main() -> None:
     print(f"max relative gain error vs the {src} baseline: "
           + ", ".join(f"t={k:g}: {100 * v:.2f} %" for k, v in errs.items()))
 
-    P = design_plant(m, t, W[t])
     summary = []
-    for label, K0s in (("random starts", [r.K0 for r in tp.result.starts]),
-                       ("stabilised starts", [r.K_stab for r in tp.result.starts])):
-        t0 = time.perf_counter()
-        peer = nelder_mead_peer(P, K0s)
-        t_nm = time.perf_counter() - t0
+    for label in ("random starts", "stabilised starts"):
+        peer = peers[label]
+        t_nm = min(times[label])
         g_nm = min(p[1] for p in peer)
         print(f"\n== Nelder-Mead on control.linfnorm from the same {label} ==")
         for k, (K, g, nf) in enumerate(peer):
             print(f"  start {k}: gamma {g:.6f}, nfev {nf}, K {np.round(K, 6)}")
-        print(f"  best gamma {g_nm:.6f}, time {t_nm:.2f} s")
+        print(f"  best gamma {g_nm:.6f}, time {t_nm:.2f} s (min of {a.rounds} rounds: "
+              + ", ".join(f"{x:.2f}" for x in times[label]) + " s)")
         print(f"  ratios: time NM/hinfstruct = {t_nm / t_one:.1f}x (target >= 10x), "
               f"gamma hinfstruct/NM = {tp.gamma / g_nm:.6f} (target <= 1)")
         summary.append((label, t_nm, g_nm))

@@ -1231,7 +1231,7 @@ def hinfstruct(
     # Re-evaluate the best gain on the final grid (it may have grown after this start); its exact
     # norm is the one in its record (same gain).
     gamma_ex, w_pk = best.gamma, best.omega_peak
-    gamma_gr = float(np.max(_Evaluator(parts, st, grid).sigma(best.K)))
+    gamma_gr = float(np.max(ev.sigma(best.K)))  # ev: the evaluator of the final grid
     certified = gamma_gr >= gamma_ex * (1.0 - tol)
     msg = (f"best of {starts} starts: gamma = {gamma_ex:.6g} (exact), grid bound {gamma_gr:.6g}; "
            f"{len(good)} starts converged to a stable loop, {n_stab_fail} stabilisation failures")
