@@ -201,6 +201,32 @@ def _ab13dd(sys: control.StateSpace, mats, tol: float):
     return _sigma_at(mats, w), w
 
 
+def _balance(mats):
+    """Diagonal similarity ``(T^-1 A T, T^-1 B, C T, D)`` that balances the system matrix
+    ``[[A, B], [C, 0]]`` (SLICOT TB01ID through slycot; scipy's ``matrix_balance`` of ``A`` if
+    slycot is missing). The response is unchanged; the Hamiltonian of a badly scaled realisation
+    is not: on the VEGA design loops (an actuator pole at 2e4 rad/s, ``C`` entries ~1e9) its
+    1-norm was 1.5e18, so that every eigenvalue passed the imaginary-axis test and the norm was
+    never certified; balanced, it is."""
+    A, B, C, D = mats
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if n == 0:
+        return mats
+    try:
+        from slycot import tb01id
+
+        if m == 0 or p == 0:
+            raise ValueError("tb01id needs inputs and outputs")
+        _, Ab, Bb, Cb, _ = tb01id(n, m, p, 0.0, A.copy(order="F"), B.copy(order="F"), C.copy(order="F"),
+                                  job="A")
+        return np.asarray(Ab), np.asarray(Bb), np.asarray(Cb), D
+    except (ImportError, ValueError):
+        import scipy.linalg as sla
+
+        _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
+        return A * (sc[None, :] / sc[:, None]), B / sc[:, None], C * sc[None, :], D
+
+
 def hinf_norm(sys: control.StateSpace, tol: float = 1e-6) -> NormResult:
     """H-infinity norm of a stable continuous-time state-space system.
 
@@ -238,6 +264,8 @@ def hinf_norm(sys: control.StateSpace, tol: float = 1e-6) -> NormResult:
             f"hinf_norm: system is not asymptotically stable (spectral abscissa "
             f"{np.max(poles.real):.3g}); its H-infinity norm is infinite"
         )
+    mats = _balance(mats)
+    A, B, C, D = mats
     cand: dict[str, tuple[float, float]] = {}
     cand["feedthrough"] = (_sigma_at(mats, np.inf), np.inf)
     cand["dc"] = (_sigma_at(mats, 0.0), 0.0)

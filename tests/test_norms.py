@@ -125,3 +125,20 @@ def test_unstable_or_discrete_rejected():
 def test_static_gain():
     r = hinf_norm(control.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), [[3.0, 4.0]]))
     assert r.gamma == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("zeta, wn", [(0.05, 3.0), (0.2, 0.5)])
+def test_badly_scaled_realisation_still_certified(zeta, wn):
+    """A state scaling T = diag(1e-6, 1e6) leaves the response unchanged but makes the
+    Hamiltonian's 1-norm ~1e12 times larger, so that every eigenvalue would pass its imaginary-
+    axis test; the realisation is balanced first (TB01ID), so the norm is still certified, with
+    the analytic value (tolerance as in test_second_order_resonance_analytic)."""
+    G = _second_order(zeta, wn)
+    T = np.diag([1e-6, 1e6])
+    Ti = np.linalg.inv(T)
+    bad = control.ss(Ti @ G.A @ T, Ti @ G.B, G.C @ T, G.D)
+    gamma_exact = 1.0 / (2 * zeta * np.sqrt(1 - zeta**2))
+    for sys in (G, bad):
+        r = hinf_norm(sys)
+        assert r.gamma == pytest.approx(gamma_exact, rel=1e-9)
+        assert r.certified
