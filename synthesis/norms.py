@@ -227,6 +227,34 @@ def _balance(mats):
         return A * (sc[None, :] / sc[:, None]), B / sc[:, None], C * sc[None, :], D
 
 
+#: singular values of ``[B; D]`` (or ``[C D]``) of a balanced realisation below this fraction of
+#: the largest are dropped by :func:`_compress_io`: about 500 eps, the level of the round-off
+#: already made in computing the response (the VEGA loops: dropped ones 1e-17, kept ones >= 8e-4)
+_IO_RTOL = 1e-13
+
+
+def _compress_io(mats):
+    """Drop the input directions ``z`` with ``[B; D] z = 0`` and the output directions ``q`` with
+    ``q^H [C D] = 0``: the response then satisfies ``G = Q Q^H G Z Z^H`` for all ``s``, so ``Q^H G Z``
+    has the same singular values with fewer inputs and outputs (a command and a sensor noise
+    entering alike, as on the VEGA design loops: 9 inputs compress to 3)."""
+    A, B, C, D = mats
+    ny, nu = D.shape
+    if nu > 1:
+        _, sv, Vh = np.linalg.svd(np.vstack([B, D]), full_matrices=False)
+        r = int(np.sum(sv > _IO_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
+        if 0 < r < nu:
+            Z = Vh[:r].T
+            B, D = B @ Z, D @ Z
+    if ny > 1:
+        U, sv, _ = np.linalg.svd(np.hstack([C, D]), full_matrices=False)
+        r = int(np.sum(sv > _IO_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
+        if 0 < r < ny:
+            Q = U[:, :r]
+            C, D = Q.T @ C, Q.T @ D
+    return A, B, C, D
+
+
 def hinf_norm(sys: control.StateSpace, tol: float = 1e-6) -> NormResult:
     """H-infinity norm of a stable continuous-time state-space system.
 
@@ -264,8 +292,9 @@ def hinf_norm(sys: control.StateSpace, tol: float = 1e-6) -> NormResult:
             f"hinf_norm: system is not asymptotically stable (spectral abscissa "
             f"{np.max(poles.real):.3g}); its H-infinity norm is infinite"
         )
-    mats = _balance(mats)
+    mats = _compress_io(_balance(mats))
     A, B, C, D = mats
+    sys = control.ss(A, B, C, D)  # for AB13DD: the same response
     cand: dict[str, tuple[float, float]] = {}
     cand["feedthrough"] = (_sigma_at(mats, np.inf), np.inf)
     cand["dc"] = (_sigma_at(mats, 0.0), 0.0)

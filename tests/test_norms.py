@@ -142,3 +142,20 @@ def test_badly_scaled_realisation_still_certified(zeta, wn):
         r = hinf_norm(sys)
         assert r.gamma == pytest.approx(gamma_exact, rel=1e-9)
         assert r.certified
+
+
+def test_dependent_inputs_and_outputs_compressed():
+    """Inputs (u, -2u) and outputs (y, 3y) of a second-order resonance: the response is the
+    rank-one [1; 3] g [1, -2], whose norm is sqrt(10 * 5) times the analytic peak of g. The
+    realisation is compressed to one input and one output before the three methods run."""
+    zeta, wn = 0.05, 3.0
+    G = _second_order(zeta, wn)
+    B = np.hstack([G.B, -2.0 * G.B])
+    C = np.vstack([G.C, 3.0 * G.C])
+    big = control.ss(G.A, B, C, np.zeros((2, 2)))
+    A_, B_, C_, D_ = norms._compress_io(norms._balance(norms.ss_matrices(big)))
+    assert B_.shape[1] == 1 and C_.shape[0] == 1
+    r = hinf_norm(big)
+    gamma_exact = np.sqrt(50.0) / (2 * zeta * np.sqrt(1 - zeta**2))
+    assert r.gamma == pytest.approx(gamma_exact, rel=1e-9)  # as in test_second_order_resonance_analytic
+    assert r.certified
