@@ -17,6 +17,14 @@ slower and did not converge):
   grid is ``T = P11 + P12 K (I - P22 K)^-1 P21`` from the open-loop responses computed once per
   grid, so ``dT = P12 (I - K P22)^-1 dK (I - P22 K)^-1 P21``. ``alpha`` is the spectral
   abscissa with the eigenvalue-perturbation gradient ``Re(w^H dA v / w^H v)``.
+* the NLP is evaluated only on stable loops: at an unstable gain the singular values are
+  ``inf`` (the norm is infinite there, while the grid may not see the instability), which
+  IPOPT treats as an evaluation error and answers by cutting the step, so every iterate is
+  stable (this halved the iterations on the VEGA problem);
+* the closed loop is evaluated in reduced form, ``Q^H T Z``, with ``Q``, ``Z`` orthonormal bases
+  of the range of ``[P11 P12]`` and the row space of ``[P11; P21]`` at each frequency (exact:
+  the VEGA 6 x 9 loop is 3 x 6); the top singular triplet comes from the eigenvalues of the
+  small Gram matrix and one inverse-iteration step;
 * random starts (seeded ``numpy.random.Generator``), in scaled variables ``x = K / K_scale``;
   unstable starts go through a stabilising phase (smoothed spectral abscissa minimised by
   L-BFGS-B, then the exact abscissa, then random perturbations) until ``alpha < -eps``;

@@ -293,8 +293,8 @@ def _grid(P: control.StateSpace) -> np.ndarray:
 
 
 #: certification tolerance of :func:`tune_point` (gridded vs exact norm): the calibration is done
-#: at this tolerance, and a looser one (1e-3) moved the tuned gains by up to 1.5 % at t = 30-80 s
-#: (measured before the cluster refinement of :mod:`synthesis.hinfstruct`; not re-measured)
+#: at this tolerance, and a looser one (1e-3) moves the tuned gains by up to 1.65 % (t = 20-40 s;
+#: re-measured with the stored legacy weights, 5 starts, after the cluster refinement)
 TUNE_TOL = 1e-4
 
 
