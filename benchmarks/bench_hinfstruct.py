@@ -2,7 +2,8 @@
 
 Times :func:`synthesis.hinfstruct.hinfstruct` (5 random starts, certified) on one design point
 and, from the same random starts, the plain Python peer: scipy Nelder-Mead on the exact norm
-(``control.linfnorm``, ``+inf`` for unstable closed loops). Run as a script::
+(``control.linfnorm``, ``+inf`` for unstable closed loops), in 3 interleaved timing rounds whose
+minimum is reported for each. Run as a script::
 
     python benchmarks/bench_hinfstruct.py
 
@@ -106,6 +107,10 @@ def build_plant() -> DesignPoint:
                        names=("Kp", "Kd", "Kz", "Kzd"))
 
 
+#: timing rounds (the minimum over the rounds is reported)
+ROUNDS = 3
+
+
 def nelder_mead_peer(dp: DesignPoint, K0s: list[np.ndarray]):
     """Nelder-Mead on the exact norm (``control.linfnorm``) in scaled variables, same starts."""
     return nelder_mead_exact_norm(dp.P, K0s, dp.K_scale, dp.nmeas, dp.ncon)
@@ -117,23 +122,33 @@ def main() -> None:
           f"open-loop poles {np.round(np.sort_complex(dp.P.poles()), 3)}")
     # warm-up (CasADi/IPOPT loading) is not part of the timing
     hinfstruct(dp.P, dp.nmeas, dp.ncon, starts=1, seed=123, K_scale=dp.K_scale)
-    t0 = time.perf_counter()
-    res = hinfstruct(dp.P, dp.nmeas, dp.ncon, starts=5, seed=0, K_scale=dp.K_scale)
-    t_hs = time.perf_counter() - t0
+    # rounds interleave hinfstruct and the peers; each time reported is the minimum over the
+    # rounds (this machine's speed drifts by up to 2x within minutes)
+    times = {"hinfstruct": [], "random starts": [], "stabilised starts": []}
+    peers = {}
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        res = hinfstruct(dp.P, dp.nmeas, dp.ncon, starts=5, seed=0, K_scale=dp.K_scale)
+        times["hinfstruct"].append(time.perf_counter() - t0)
+        for label, K0s in (("random starts", [r.K0 for r in res.starts]),
+                           ("stabilised starts", [r.K_stab for r in res.starts])):
+            t0 = time.perf_counter()
+            peers[label] = nelder_mead_peer(dp, K0s)
+            times[label].append(time.perf_counter() - t0)
+    t_hs = min(times["hinfstruct"])
     print("\n== hinfstruct (IPOPT + SVD callback, certified) ==")
     print(res.to_pandas()[["gamma", "gamma_grid", "iterations", "time", "stab_attempts",
                            "refinements", "certified", "status"]].to_string())
     print(f"K = {dict(zip(dp.names, np.round(res.K.ravel(), 6)))}")
     print(f"gamma (exact) = {res.gamma:.6f}, gamma_grid = {res.gamma_grid:.6f}, "
           f"omega_peak = {res.omega_peak:.4g} rad/s, grid {res.omega.size} pts, success={res.success}")
-    print(f"time 5 starts: {t_hs:.3f} s")
+    print(f"time 5 starts: {t_hs:.3f} s (min of {ROUNDS} rounds: "
+          + ", ".join(f"{x:.3f}" for x in times["hinfstruct"]) + " s)")
 
     rows = {}
-    for label, K0s in (("random starts", [r.K0 for r in res.starts]),
-                       ("stabilised starts", [r.K_stab for r in res.starts])):
-        t0 = time.perf_counter()
-        peer = nelder_mead_peer(dp, K0s)
-        t_nm = time.perf_counter() - t0
+    for label in ("random starts", "stabilised starts"):
+        peer = peers[label]
+        t_nm = min(times[label])
         print(f"\n== Nelder-Mead on control.linfnorm, same {label} as hinfstruct ==")
         best_nm = np.inf
         for i, (K, fval, nfev) in enumerate(peer):
@@ -143,7 +158,8 @@ def main() -> None:
             best_nm = min(best_nm, g_chk)
             print(f"start {i}: linfnorm objective {fval:.6f}, re-checked hinf_norm {g_chk:.6f}, "
                   f"nfev {nfev}")
-        print(f"time 5 starts: {t_nm:.3f} s")
+        print(f"time 5 starts: {t_nm:.3f} s (min of {ROUNDS} rounds: "
+              + ", ".join(f"{x:.3f}" for x in times[label]) + " s)")
         rows[label] = (t_nm, best_nm)
     print("\n== summary ==")
     print(f"hinfstruct                   : {t_hs:8.3f} s   gamma = {res.gamma:.6f}")
