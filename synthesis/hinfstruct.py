@@ -324,12 +324,10 @@ def _top_singular_triplet(T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
         with np.errstate(all="ignore"):
             z = np.linalg.solve(shifted, b)[:, :, 0]
             z = z / np.linalg.norm(z, axis=1)[:, None]
-        ok = np.all(np.isfinite(z), axis=1) | (lam == 0.0)
-    except np.linalg.LinAlgError:
-        ok = np.zeros(lam.size, bool)
-    if not np.all(ok):
-        bad = ~ok
-        z = np.array(z) if "z" in locals() else np.zeros((lam.size, n), complex)
+    except np.linalg.LinAlgError:  # an exactly singular shifted matrix (never seen): all by eigh
+        z = np.full((lam.size, n), np.nan, complex)
+    bad = ~np.all(np.isfinite(z), axis=1) & (lam > 0.0)  # lam = 0: zero vectors below
+    if np.any(bad):
         z[bad] = np.linalg.eigh(M[bad])[1][:, :, -1]
     s1 = np.sqrt(lam)
     with np.errstate(divide="ignore", invalid="ignore"):

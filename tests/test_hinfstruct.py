@@ -410,6 +410,23 @@ def test_top_singular_triplet_matches_svd():
     assert abs(np.vdot(Q2[:, 0], v1[2])) > 1 - 1e-8
 
 
+def test_top_singular_triplet_falls_back_on_eigh(monkeypatch):
+    """If the inverse-iteration solve fails, the triplet comes from eigh: same values, same
+    vectors up to phase."""
+    hs = sys.modules["synthesis.hinfstruct"]
+    rng = np.random.default_rng(1)
+    T = rng.standard_normal((5, 3, 4)) + 1j * rng.standard_normal((5, 3, 4))
+    s_ref, u_ref, _ = hs._top_singular_triplet(T)
+
+    def singular(*args, **kw):
+        raise np.linalg.LinAlgError("singular matrix")
+
+    monkeypatch.setattr(np.linalg, "solve", singular)
+    s1, u1, _ = hs._top_singular_triplet(T)
+    np.testing.assert_allclose(s1, s_ref, rtol=1e-14)
+    np.testing.assert_allclose(np.abs(np.einsum("wi,wi->w", u1.conj(), u_ref)), 1.0, rtol=1e-12)
+
+
 def test_refinement_frequencies_cluster_dc_and_infinity():
     hs = sys.modules["synthesis.hinfstruct"]
     w = hs._refinement_frequencies([2.0, np.inf, 0.0, np.nan])
