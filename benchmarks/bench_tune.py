@@ -2,14 +2,17 @@
 
 Run as a script (not a timed test)::
 
-    python benchmarks/bench_tune.py [--weights results/tune/legacy/weights.json] | tee results/tune/bench_tune.log
+    python benchmarks/bench_tune.py [--weights FILE] [--rounds 5] | tee results/tune/bench_tune.log
 
 1. one design point (t = 50 s), 5 random starts, certified (target <= 2 s), timed in rounds
    interleaved with the peer (3), the minimum over the rounds reported for each;
 2. the 9-point schedule on 2 worker processes (target <= 20 s);
 3. the Python peer at t = 50 s: scipy Nelder-Mead on the exact norm (``control.linfnorm``,
    ``+inf`` for unstable closed loops) from the same random starts (target: hinfstruct 10x faster,
-   gamma no worse).
+   gamma no worse); and, as an extra check of local optimality with no target, Nelder-Mead
+   from our stabilised starts.
+
+The logged run used ``--rounds 5``.
 
 Weights: the stored calibrated legacy weights if given/found, else the Table 3 guideline
 weights built from the baseline gains (:func:`vegasim.baseline_gains`).
@@ -105,8 +108,9 @@ def main() -> None:
             print(f"  start {k}: gamma {g:.6f}, nfev {nf}, K {np.round(K, 6)}")
         print(f"  best gamma {g_nm:.6f}, time {t_nm:.2f} s (min of {a.rounds} rounds: "
               + ", ".join(f"{x:.2f}" for x in times[label]) + " s)")
-        print(f"  ratios: time NM/hinfstruct = {t_nm / t_one:.1f}x (target >= 10x), "
-              f"gamma hinfstruct/NM = {tp.gamma / g_nm:.6f} (target <= 1)")
+        tgt = (" (target >= 10x)", " (target <= 1)") if label == "random starts" else ("", "")
+        print(f"  ratios: time NM/hinfstruct = {t_nm / t_one:.1f}x{tgt[0]}, "
+              f"gamma hinfstruct/NM = {tp.gamma / g_nm:.6f}{tgt[1]}")
         summary.append((label, t_nm, g_nm))
 
     print("\n== summary ==")
@@ -115,9 +119,13 @@ def main() -> None:
           f"{'met' if t_sched <= 20 else 'MISSED'})")
     for label, t_nm, g_nm in summary:
         r_t, r_g = t_nm / t_one, tp.gamma / g_nm
-        print(f"peer NM ({label}): {t_nm:.2f} s, best gamma {g_nm:.6f}; time ratio {r_t:.1f}x "
-              f"(target >= 10x: {'met' if r_t >= 10 else 'MISSED'}), gamma ratio {r_g:.6f} "
-              f"(target <= 1: {'met' if r_g <= 1 + 1e-6 else 'MISSED'})")
+        if label == "random starts":  # the peer: the same random starts
+            print(f"peer NM ({label}): {t_nm:.2f} s, best gamma {g_nm:.6f}; time ratio {r_t:.1f}x "
+                  f"(target >= 10x: {'met' if r_t >= 10 else 'MISSED'}), gamma ratio {r_g:.6f} "
+                  f"(target <= 1: {'met' if r_g <= 1 + 1e-6 else 'MISSED'})")
+        else:  # extra: Nelder-Mead given our stabilising phase, a local-optimality check
+            print(f"NM from our {label} (extra, no target): {t_nm:.2f} s, best gamma {g_nm:.6f}; "
+                  f"time ratio {r_t:.1f}x, gamma ratio {r_g:.6f}")
 
 
 if __name__ == "__main__":
