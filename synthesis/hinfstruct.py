@@ -346,16 +346,18 @@ def _top_singular_triplet(T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
 _RANK_RTOL = 1e-12
 
 
-def _range_basis(M: np.ndarray) -> np.ndarray | None:
+def _range_basis(M: np.ndarray, r: int | None = None) -> tuple[np.ndarray | None, int]:
     """Orthonormal bases ``Q`` (shape ``(n, p, r)``) of the column spaces of a ``(n, p, q)`` stack,
-    with one ``r`` for the whole stack (the largest numerical rank, rtol :data:`_RANK_RTOL`);
-    ``None`` if there is no reduction (``r = p``)."""
-    if M.shape[0] == 0 or M.shape[1] == 0 or M.shape[2] == 0:
-        return None
+    with one ``r`` for the whole stack: the largest numerical rank (rtol :data:`_RANK_RTOL`), or
+    the given ``r`` if that is at least the rank. Returns ``(Q, r)``; ``Q`` is ``None`` if there
+    is no reduction (``r >= p``)."""
+    p = M.shape[1]
+    if M.shape[0] == 0 or p == 0 or M.shape[2] == 0:
+        return None, p if r is None else r
     U, sv, _ = np.linalg.svd(M, full_matrices=False)
-    r = int(np.max(np.sum(sv > _RANK_RTOL * sv[:, :1], axis=1)))
-    r = max(r, 1)
-    return None if r >= M.shape[1] else np.ascontiguousarray(U[:, :, :r])
+    need = max(int(np.max(np.sum(sv > _RANK_RTOL * sv[:, :1], axis=1))), 1)
+    r = need if r is None else max(r, need)
+    return (None if r >= p else np.ascontiguousarray(U[:, :, :r])), min(r, p)
 
 
 class _Evaluator:
@@ -383,29 +385,57 @@ class _Evaluator:
     3 x 3 instead of 6 x 6.
     """
 
-    def __init__(self, parts: list[_Partition], st: _Structure, omega: np.ndarray):
+    def __init__(self, parts: list[_Partition], st: _Structure, omega: np.ndarray, _resp=None):
         self.parts, self.st, self.omega = parts, st, np.asarray(omega, float)
         self.has_dc = bool(self.omega.size) and self.omega[0] == 0.0
-        w_ol = self.omega[1:] if self.has_dc else self.omega
-        self.resp = []
-        for pt in parts:
-            B = np.hstack([pt.B1, pt.B2])
-            C = np.vstack([pt.C1, pt.C2])
-            D = np.block([[pt.D11, pt.D12], [pt.D21, pt.D22]])
-            with np.errstate(all="raise"):
-                H = freq_resp_matrices(pt.A, B, C, D, w_ol)
-            nw, nz = pt.nw, pt.nz
-            P11, P12, P21, P22 = H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:]
-            Q = _range_basis(H[:, :nz, :])  # range of [P11 P12]
-            Z = _range_basis(np.conj(np.swapaxes(H[:, :, :nw], 1, 2)))  # row space of [P11; P21]
-            if Q is not None:
-                Qh = np.conj(np.swapaxes(Q, 1, 2))
-                P11, P12 = Qh @ P11, Qh @ P12
-            if Z is not None:
-                P11, P21 = P11 @ Z, P21 @ Z
-            # contiguous blocks: batched matmuls on strided views cost 2-3x more (measured)
-            self.resp.append(tuple(np.ascontiguousarray(b) for b in (P11, P12, P21, P22)))
+        if _resp is None:
+            w_ol = self.omega[1:] if self.has_dc else self.omega
+            _resp = [self._reduced_blocks(pt, w_ol) for pt in parts]
+        # per plant: the reduced (P11, P12, P21, P22) on the open-loop grid and the ranks (rQ, rZ)
+        self.resp = [r[0] for r in _resp]
+        self.ranks = [r[1] for r in _resp]
         self._key = None
+
+    @staticmethod
+    def _reduced_blocks(pt: _Partition, w: np.ndarray, ranks=None):
+        """Reduced open-loop blocks at the frequencies ``w`` (all ``> 0``) and the ranks used;
+        ``ranks = (rQ, rZ)`` imposes at least these (to extend a grid consistently)."""
+        B = np.hstack([pt.B1, pt.B2])
+        C = np.vstack([pt.C1, pt.C2])
+        D = np.block([[pt.D11, pt.D12], [pt.D21, pt.D22]])
+        with np.errstate(all="raise"):
+            H = freq_resp_matrices(pt.A, B, C, D, w)
+        nw, nz = pt.nw, pt.nz
+        P11, P12, P21, P22 = H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:]
+        rq0, rz0 = (None, None) if ranks is None else ranks
+        Q, rq = _range_basis(H[:, :nz, :], rq0)  # range of [P11 P12]
+        Z, rz = _range_basis(np.conj(np.swapaxes(H[:, :, :nw], 1, 2)), rz0)  # row space of [P11; P21]
+        if Q is not None:
+            Qh = np.conj(np.swapaxes(Q, 1, 2))
+            P11, P12 = Qh @ P11, Qh @ P12
+        if Z is not None:
+            P11, P21 = P11 @ Z, P21 @ Z
+        # contiguous blocks: batched matmuls on strided views cost 2-3x more (measured)
+        return tuple(np.ascontiguousarray(b) for b in (P11, P12, P21, P22)), (rq, rz)
+
+    def refined(self, new_omega) -> _Evaluator:
+        """The evaluator on ``omega U new_omega``, computing only the new frequencies' responses
+        (the same numbers as a new evaluator, unless a new frequency needs a higher rank: then
+        everything is recomputed)."""
+        omega = np.unique(np.concatenate([self.omega, np.asarray(new_omega, float)]))
+        add = np.setdiff1d(omega, self.omega)
+        add = add[add != 0.0]  # omega = 0 is evaluated from the closed-loop matrices
+        w_old = self.omega[1:] if self.has_dc else self.omega
+        w_all = np.concatenate([w_old, add])
+        order = np.argsort(w_all, kind="stable")
+        resp = []
+        for k, pt in enumerate(self.parts):
+            blocks, ranks = self._reduced_blocks(pt, add, self.ranks[k])
+            if ranks != self.ranks[k]:
+                return _Evaluator(self.parts, self.st, omega)
+            resp.append((tuple(np.ascontiguousarray(np.concatenate([a, b])[order])
+                               for a, b in zip(self.resp[k], blocks)), ranks))
+        return _Evaluator(self.parts, self.st, omega, _resp=resp)
 
     @property
     def n_sigma(self) -> int:
@@ -1223,7 +1253,7 @@ def hinfstruct(
             if new_w.size == 0:
                 break
             grid = np.unique(np.concatenate([grid, new_w]))
-            ev = _Evaluator(parts, st, grid)
+            ev = ev.refined(new_w)
             refinements += 1
         records.append(StartRecord(i, K0, st.K(xs), K, gamma_ex, gamma_gr, iters, time.perf_counter() - t0,
                                    status, stab_attempts, refinements, bool(certified), float(w_pk)))

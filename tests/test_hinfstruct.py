@@ -328,21 +328,26 @@ def test_evaluator_values_and_jacobian():
     np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8 * np.max(np.abs(J)))
 
 
+def dependent_io_plant() -> control.StateSpace:
+    """integrator_plant_with_d22 with a third disturbance w3 = -2 w1 and a fourth performance
+    output z4 = z1 + z2 (3 w, 2 u, 4 z, 2 y): its closed loop reduces to 3 x 2."""
+    P0 = integrator_plant_with_d22()  # 2 w, 2 u, 3 z, 2 y
+    A, B, C, D = P0.A, P0.B, P0.C, P0.D
+    nw, nz = 2, 3
+    B = np.hstack([B[:, :nw], -2.0 * B[:, :1], B[:, nw:]])
+    D = np.hstack([D[:, :nw], -2.0 * D[:, :1], D[:, nw:]])
+    C = np.vstack([C[:nz], C[:1] + C[1:2], C[nz:]])
+    D = np.vstack([D[:nz], D[:1] + D[1:2], D[nz:]])
+    return control.ss(A, B, C, D)
+
+
 def test_evaluator_exact_subspace_reduction():
     """A plant whose disturbance inputs enter alike (a command and a sensor noise, as on the VEGA
     plant) and whose performance outputs are dependent: the evaluator works on the reduced
     closed loop Q^H T Z, with the singular values and gradients of the full one (oracles: SVD of
     lft_lower's response, central differences as in test_evaluator_values_and_jacobian)."""
     hs = sys.modules["synthesis.hinfstruct"]
-    P0 = integrator_plant_with_d22()  # 2 w, 2 u, 3 z, 2 y
-    A, B, C, D = P0.A, P0.B, P0.C, P0.D
-    nw, nz = 2, 3
-    # inputs: w1, w2, w3 = -2 w1 (dependent), then the controls; outputs: z1..z3, z4 = z1 + z2
-    B = np.hstack([B[:, :nw], -2.0 * B[:, :1], B[:, nw:]])
-    D = np.hstack([D[:, :nw], -2.0 * D[:, :1], D[:, nw:]])
-    C = np.vstack([C[:nz], C[:1] + C[1:2], C[nz:]])
-    D = np.vstack([D[:nz], D[:1] + D[1:2], D[nz:]])
-    P = control.ss(A, B, C, D)
+    P = dependent_io_plant()
     st = hs._structure(2, 2, None, None, None)
     omega = np.concatenate([[0.0], np.logspace(-2, 2, 25), [np.inf]])
     ev = hs._Evaluator([hs._partition(P, 2, 2)], st, omega)
@@ -357,6 +362,25 @@ def test_evaluator_exact_subspace_reduction():
     h = 1e-6
     Jfd = np.column_stack([(ev.values(x + h * e) - ev.values(x - h * e)) / (2 * h) for e in np.eye(4)])
     np.testing.assert_allclose(J, Jfd, rtol=1e-6, atol=1e-8 * np.max(np.abs(J)))
+
+
+@pytest.mark.parametrize("plant", [integrator_plant_with_d22, dependent_io_plant])
+def test_refined_evaluator_equals_a_new_one(plant):
+    """Extending the grid (new finite points, omega = 0 and infinity) computes only the new
+    responses; the values and Jacobian equal those of an evaluator built on the whole grid
+    (without and with the subspace reduction)."""
+    hs = sys.modules["synthesis.hinfstruct"]
+    P = plant()
+    st = hs._structure(2, 2, None, None, None)
+    pt = hs._partition(P, 2, 2)
+    grid = np.logspace(-2, 2, 25)
+    new = np.array([0.0, 0.37, 3.3, np.inf])
+    ev = hs._Evaluator([pt], st, grid).refined(new)
+    full = hs._Evaluator([pt], st, np.unique(np.concatenate([grid, new])))
+    np.testing.assert_array_equal(ev.omega, full.omega)
+    x = np.array([0.3, -0.4, 0.2, 0.1])
+    np.testing.assert_allclose(ev.values(x), full.values(x), rtol=1e-13)
+    np.testing.assert_allclose(ev.jacobian(x), full.jacobian(x), rtol=1e-12, atol=1e-14)
 
 
 def test_evaluator_unstable_loop_is_an_evaluation_error():
