@@ -428,6 +428,8 @@ class _Evaluator:
         w_old = self.omega[1:] if self.has_dc else self.omega
         w_all = np.concatenate([w_old, add])
         order = np.argsort(w_all, kind="stable")
+        if add.size == 0:  # only omega = 0 (or nothing) is new: the open-loop grid is unchanged
+            return _Evaluator(self.parts, self.st, omega, _resp=list(zip(self.resp, self.ranks)))
         resp = []
         for k, pt in enumerate(self.parts):
             blocks, ranks = self._reduced_blocks(pt, add, self.ranks[k])

@@ -374,13 +374,14 @@ def test_refined_evaluator_equals_a_new_one(plant):
     st = hs._structure(2, 2, None, None, None)
     pt = hs._partition(P, 2, 2)
     grid = np.logspace(-2, 2, 25)
-    new = np.array([0.0, 0.37, 3.3, np.inf])
-    ev = hs._Evaluator([pt], st, grid).refined(new)
-    full = hs._Evaluator([pt], st, np.unique(np.concatenate([grid, new])))
-    np.testing.assert_array_equal(ev.omega, full.omega)
     x = np.array([0.3, -0.4, 0.2, 0.1])
-    np.testing.assert_allclose(ev.values(x), full.values(x), rtol=1e-13)
-    np.testing.assert_allclose(ev.jacobian(x), full.jacobian(x), rtol=1e-12, atol=1e-14)
+    # new finite points with 0 and infinity; then 0 alone (the open-loop grid is unchanged)
+    for base, new in ((grid, np.array([0.0, 0.37, 3.3, np.inf])), (grid, np.array([0.0]))):
+        ev = hs._Evaluator([pt], st, base).refined(new)
+        full = hs._Evaluator([pt], st, np.unique(np.concatenate([base, new])))
+        np.testing.assert_array_equal(ev.omega, full.omega)
+        np.testing.assert_allclose(ev.values(x), full.values(x), rtol=1e-13)
+        np.testing.assert_allclose(ev.jacobian(x), full.jacobian(x), rtol=1e-12, atol=1e-14)
 
 
 def test_evaluator_unstable_loop_is_an_evaluation_error():
