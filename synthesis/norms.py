@@ -82,10 +82,7 @@ def _sigma_at(mats, w: float) -> float:
         G = D
     else:
         G = D + C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B)
-    if G.size == 0:
-        return 0.0
-    return float(np.sqrt(max(np.linalg.eigvalsh(G @ G.conj().T if G.shape[0] <= G.shape[1] else G.conj().T @ G)[-1],
-                             0.0)))
+    return float(sigma_max_of(G[None])[0])
 
 
 def _imag_axis_freqs(A, B, C, D, gamma: float, rtol: float = 1e-7) -> np.ndarray:
@@ -206,8 +203,10 @@ def _balance(mats):
     ``[[A, B], [C, 0]]`` (SLICOT TB01ID through slycot; scipy's ``matrix_balance`` of ``A`` if
     slycot is missing). The response is unchanged; the Hamiltonian of a badly scaled realisation
     is not: on the VEGA design loops (an actuator pole at 2e4 rad/s, ``C`` entries ~1e9) its
-    1-norm was 1.5e18, so that every eigenvalue passed the imaginary-axis test and the norm was
-    never certified; balanced, it is."""
+    1-norm was 1.5e18, so that every eigenvalue passed the imaginary-axis test (rtol 1e-7 of that
+    norm) and nothing could be certified; balanced, it is 1.6e6. (Those H-infinity-optimal loops
+    still do not certify at ``tol = 1e-6``: several peaks lie within 2e-6 of the maximum, and the
+    Hamiltonian eigenvalues near them have condition numbers of 1e5-1e6.)"""
     A, B, C, D = mats
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     if n == 0:
