@@ -508,10 +508,11 @@ class _Evaluator:
             a_, g_ = _abscissa_grad(pt, cl, st)
             ab.append(a_)
             gab.append(g_)
-            chunks = self._closed_loop_grid(k, K, cl)
             # An unstable loop (infinite norm; the grid does not see it, e.g. a real pole through
             # the origin) or a singular A_cl at omega = 0: an evaluation error, so that IPOPT's
-            # line search cuts the step back and every iterate stays stable.
+            # line search cuts the step back and every iterate stays stable. The grid is not
+            # evaluated at an unstable gain.
+            chunks = [] if a_ >= 0.0 else self._closed_loop_grid(k, K, cl)
             if a_ >= 0.0 or not all(np.all(np.isfinite(c[0])) for c in chunks):
                 vals.append(np.full(self.omega.size, np.inf))
                 jacs.append(np.zeros((self.omega.size, st.nx)))
