@@ -71,6 +71,20 @@ def sigma_max_of(H: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, -1], 0.0))
 
 
+def range_basis(M: np.ndarray, rtol: float, r: int | None = None) -> tuple[np.ndarray | None, int]:
+    """Orthonormal bases ``Q`` (shape ``(n, p, r)``) of the column spaces of a ``(n, p, q)`` stack,
+    with one ``r`` for the whole stack: the largest numerical rank (singular values above ``rtol``
+    times the largest of each matrix), or the given ``r`` if that is at least the rank. Returns
+    ``(Q, r)``; ``Q`` is ``None`` if there is no reduction (``r >= p``)."""
+    p = M.shape[1]
+    if M.shape[0] == 0 or p == 0 or M.shape[2] == 0:
+        return None, p if r is None else r
+    U, sv, _ = np.linalg.svd(M, full_matrices=False)
+    need = max(int(np.max(np.sum(sv > rtol * sv[:, :1], axis=1))), 1)
+    r = need if r is None else max(r, need)
+    return (None if r >= p else np.ascontiguousarray(U[:, :, :r])), min(r, p)
+
+
 def pole_frequency_range(poles: np.ndarray, default: tuple[float, float] = (1e-2, 1e2)) -> tuple[float, float]:
     """Smallest and largest nonzero pole magnitude (rad/s), or ``default`` if none."""
     mag = np.abs(np.asarray(poles))

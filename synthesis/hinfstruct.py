@@ -58,7 +58,7 @@ import control
 import scipy.linalg as sla
 from scipy.optimize import minimize
 
-from ._freq import freq_resp_matrices, pole_frequency_range, sigma_max_of, ss_matrices
+from ._freq import freq_resp_matrices, pole_frequency_range, range_basis, sigma_max_of, ss_matrices
 from .norms import hinf_norm
 
 __all__ = ["HinfstructResult", "StartRecord", "hinfstruct", "lft_lower", "default_grid"]
@@ -346,20 +346,6 @@ def _top_singular_triplet(T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
 _RANK_RTOL = 1e-12
 
 
-def _range_basis(M: np.ndarray, r: int | None = None) -> tuple[np.ndarray | None, int]:
-    """Orthonormal bases ``Q`` (shape ``(n, p, r)``) of the column spaces of a ``(n, p, q)`` stack,
-    with one ``r`` for the whole stack: the largest numerical rank (rtol :data:`_RANK_RTOL`), or
-    the given ``r`` if that is at least the rank. Returns ``(Q, r)``; ``Q`` is ``None`` if there
-    is no reduction (``r >= p``)."""
-    p = M.shape[1]
-    if M.shape[0] == 0 or p == 0 or M.shape[2] == 0:
-        return None, p if r is None else r
-    U, sv, _ = np.linalg.svd(M, full_matrices=False)
-    need = max(int(np.max(np.sum(sv > _RANK_RTOL * sv[:, :1], axis=1))), 1)
-    r = need if r is None else max(r, need)
-    return (None if r >= p else np.ascontiguousarray(U[:, :, :r])), min(r, p)
-
-
 class _Evaluator:
     """Gridded singular values and spectral abscissae of all closed loops, with gradients in x.
 
@@ -408,8 +394,8 @@ class _Evaluator:
         nw, nz = pt.nw, pt.nz
         P11, P12, P21, P22 = H[:, :nz, :nw], H[:, :nz, nw:], H[:, nz:, :nw], H[:, nz:, nw:]
         rq0, rz0 = (None, None) if ranks is None else ranks
-        Q, rq = _range_basis(H[:, :nz, :], rq0)  # range of [P11 P12]
-        Z, rz = _range_basis(np.conj(np.swapaxes(H[:, :, :nw], 1, 2)), rz0)  # row space of [P11; P21]
+        Q, rq = range_basis(H[:, :nz, :], _RANK_RTOL, rq0)  # range of [P11 P12]
+        Z, rz = range_basis(np.conj(np.swapaxes(H[:, :, :nw], 1, 2)), _RANK_RTOL, rz0)  # row space of [P11; P21]
         if Q is not None:
             Qh = np.conj(np.swapaxes(Q, 1, 2))
             P11, P12 = Qh @ P11, Qh @ P12

@@ -22,7 +22,7 @@ import numpy as np
 import control
 from scipy.optimize import minimize_scalar
 
-from ._freq import freq_resp_matrices, pole_frequency_range, sigma_max_of, ss_matrices
+from ._freq import freq_resp_matrices, pole_frequency_range, range_basis, sigma_max_of, ss_matrices
 
 __all__ = ["NormResult", "hinf_norm", "sigma_max_grid"]
 
@@ -238,19 +238,12 @@ def _compress_io(mats):
     has the same singular values with fewer inputs and outputs (a command and a sensor noise
     entering alike, as on the VEGA design loops: 9 inputs compress to 3)."""
     A, B, C, D = mats
-    ny, nu = D.shape
-    if nu > 1:
-        _, sv, Vh = np.linalg.svd(np.vstack([B, D]), full_matrices=False)
-        r = int(np.sum(sv > _IO_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
-        if 0 < r < nu:
-            Z = Vh[:r].T
-            B, D = B @ Z, D @ Z
-    if ny > 1:
-        U, sv, _ = np.linalg.svd(np.hstack([C, D]), full_matrices=False)
-        r = int(np.sum(sv > _IO_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
-        if 0 < r < ny:
-            Q = U[:, :r]
-            C, D = Q.T @ C, Q.T @ D
+    Z, _ = range_basis(np.vstack([B, D]).T[None], _IO_RTOL)  # row space of [B; D]
+    if Z is not None:
+        B, D = B @ Z[0], D @ Z[0]
+    Q, _ = range_basis(np.hstack([C, D])[None], _IO_RTOL)  # column space of [C D]
+    if Q is not None:
+        C, D = Q[0].T @ C, Q[0].T @ D
     return A, B, C, D
 
 
