@@ -4,6 +4,7 @@ Shared by ``bench_hinfstruct.py`` and ``bench_tune.py`` so that both time the sa
 """
 from __future__ import annotations
 
+import time
 import warnings
 
 import control
@@ -35,3 +36,25 @@ def nelder_mead_exact_norm(P, K0s, K_scale, nmeas: int, ncon: int):
                            options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 4000, "maxfev": 8000})
         out.append((res.x.reshape(shape) * scale, float(res.fun), int(res.nfev)))
     return out
+
+
+def interleaved_rounds(rounds: int, run, peer):
+    """Time ``res = run()`` (a :class:`synthesis.HinfstructResult`) and ``peer(K0s)`` from its
+    random and its stabilised starts, in ``rounds`` interleaved rounds (this machine's speed
+    drifts by up to 1.6x within minutes; the minimum over the rounds is what is reported).
+
+    Returns ``(res, peers, times)``: the last result, ``{label: last peer output}`` and
+    ``{label: [seconds per round]}`` for ``'hinfstruct'``, ``'random starts'`` and
+    ``'stabilised starts'``."""
+    times = {"hinfstruct": [], "random starts": [], "stabilised starts": []}
+    peers = {}
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        res = run()
+        times["hinfstruct"].append(time.perf_counter() - t0)
+        for label, K0s in (("random starts", [r.K0 for r in res.starts]),
+                           ("stabilised starts", [r.K_stab for r in res.starts])):
+            t0 = time.perf_counter()
+            peers[label] = peer(K0s)
+            times[label].append(time.perf_counter() - t0)
+    return res, peers, times

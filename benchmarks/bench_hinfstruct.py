@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import pathlib
 import sys
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +29,7 @@ from synthesis.hinfstruct import hinfstruct, lft_lower
 from synthesis.norms import hinf_norm
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from _peers import nelder_mead_exact_norm  # noqa: E402
+from _peers import interleaved_rounds, nelder_mead_exact_norm  # noqa: E402
 
 DEG = np.pi / 180.0
 
@@ -122,19 +121,10 @@ def main() -> None:
           f"open-loop poles {np.round(np.sort_complex(dp.P.poles()), 3)}")
     # warm-up (CasADi/IPOPT loading) is not part of the timing
     hinfstruct(dp.P, dp.nmeas, dp.ncon, starts=1, seed=123, K_scale=dp.K_scale)
-    # rounds interleave hinfstruct and the peers; each time reported is the minimum over the
-    # rounds (this machine's speed drifts by up to 2x within minutes)
-    times = {"hinfstruct": [], "random starts": [], "stabilised starts": []}
-    peers = {}
-    for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        res = hinfstruct(dp.P, dp.nmeas, dp.ncon, starts=5, seed=0, K_scale=dp.K_scale)
-        times["hinfstruct"].append(time.perf_counter() - t0)
-        for label, K0s in (("random starts", [r.K0 for r in res.starts]),
-                           ("stabilised starts", [r.K_stab for r in res.starts])):
-            t0 = time.perf_counter()
-            peers[label] = nelder_mead_peer(dp, K0s)
-            times[label].append(time.perf_counter() - t0)
+    # interleaved rounds, the minimum of each reported (see interleaved_rounds)
+    res, peers, times = interleaved_rounds(
+        ROUNDS, lambda: hinfstruct(dp.P, dp.nmeas, dp.ncon, starts=5, seed=0, K_scale=dp.K_scale),
+        lambda K0s: nelder_mead_peer(dp, K0s))
     t_hs = min(times["hinfstruct"])
     print("\n== hinfstruct (IPOPT + SVD callback, certified) ==")
     print(res.to_pandas()[["gamma", "gamma_grid", "iterations", "time", "stab_attempts",

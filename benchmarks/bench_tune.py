@@ -35,7 +35,7 @@ from vegasim.design import K_SCALE, DesignWeights, design_plant, load_weights, t
 from vegasim.tune_cli import tune_schedule  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from _peers import nelder_mead_exact_norm  # noqa: E402
+from _peers import interleaved_rounds, nelder_mead_exact_norm  # noqa: E402
 
 
 def _baseline_gains(m):
@@ -66,20 +66,15 @@ def main() -> None:
     t = 50.0
     tune_point(m, t, W[t], starts=1, seed=123)  # warm-up (IPOPT loading) not timed
     P = design_plant(m, t, W[t])
-    # Rounds interleave hinfstruct and the two Nelder-Mead peers, and every time reported is the
-    # minimum over the rounds (as timeit does): this machine's speed drifts by up to 2x within
-    # minutes, which a single run of each, seconds apart, turns into ratio noise.
-    times = {"hinfstruct": [], "random starts": [], "stabilised starts": []}
-    peers = {}
-    for _ in range(a.rounds):
-        t0 = time.perf_counter()
-        tp = tune_point(m, t, W[t], starts=5, seed=0)
-        times["hinfstruct"].append(time.perf_counter() - t0)
-        for label, K0s in (("random starts", [r.K0 for r in tp.result.starts]),
-                           ("stabilised starts", [r.K_stab for r in tp.result.starts])):
-            t0 = time.perf_counter()
-            peers[label] = nelder_mead_peer(P, K0s)
-            times[label].append(time.perf_counter() - t0)
+    # interleaved rounds, the minimum of each reported (as timeit does; see interleaved_rounds)
+    tps = []
+
+    def run():
+        tps.append(tune_point(m, t, W[t], starts=5, seed=0))
+        return tps[-1].result
+
+    _, peers, times = interleaved_rounds(a.rounds, run, lambda K0s: nelder_mead_peer(P, K0s))
+    tp = tps[-1]
     t_one = min(times["hinfstruct"])
     print("\n== one point, t = 50 s, 5 random starts (hinfstruct, certified) ==")
     print(tp.result.to_pandas()[["gamma", "gamma_grid", "iterations", "time", "refinements", "certified",
