@@ -239,3 +239,12 @@ def test_calibration_t50(m):
     c = calibrate_point(m, 50.0, _baseline(m)[50.0])
     assert c.max_rel_error < 0.01, c.rel_error
     assert c.weights.S_max > 1
+
+
+def test_tune_schedule_bad_mission_fails_before_the_pool():
+    """A bad mission name is reported by the loader (naming the file), not as a broken pool."""
+    from vegasim.mission import MissionError
+    from vegasim.tune_cli import tune_schedule
+
+    with pytest.raises(MissionError, match="no-such-mission.*mission not found"):
+        tune_schedule("no-such-mission", [50.0], {50.0: None}, workers=2, progress=False)

@@ -60,6 +60,11 @@ def tune_schedule(mission_name: str, times, weights: dict, wind=None, starts=5, 
     calibration), ``gamma_exact`` the exact norm."""
     from tqdm import tqdm
 
+    import vegasim
+
+    # load (and validate) the mission here, so that a bad name or file fails with its own
+    # one-line error rather than as a broken worker pool
+    m = vegasim.load_mission(mission_name)
     jobs = [(float(t), weights[float(t)].to_dict() if weights.get(float(t)) is not None else None,
              wind, starts, seed, None if K_baseline is None else K_baseline[float(t)], calibrate) for t in times]
     rows = []
@@ -71,9 +76,6 @@ def tune_schedule(mission_name: str, times, weights: dict, wind=None, starts=5, 
                 rows.append(r)
                 bar.update()
     else:
-        import vegasim
-
-        m = vegasim.load_mission(mission_name)
         for j in jobs:
             rows.append(_job(j, m))
             bar.update()
