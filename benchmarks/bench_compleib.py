@@ -85,11 +85,34 @@ def run_problem(name: str, starts: int, seed: int, peer: bool, peer_starts: int 
             K0s = K0s + [sc * rng.standard_normal(sc.shape) for _ in range(peer_starts - len(K0s))]
         t0 = time.perf_counter()
         out = [peer_mod.hifoo_bfgs(pr.P, pr.nmeas, pr.ncon, K0, sc, cpumax=peer_cpumax) for K0 in K0s]
-        row.update(peer_time=time.perf_counter() - t0, peer_gamma=float(min(o.gamma for o in out)),
+        peer_time = time.perf_counter() - t0
+        # the peer's own value is AB13DD's at tolerance 1e-7, which can miss a peak (COMPleib TMD:
+        # 1.0 reported, 2.77 exact): its gains are re-checked by synthesis.norms.hinf_norm (three
+        # methods, untimed) and the larger value kept, so that no best-known value rests on a
+        # missed peak
+        verified = [_verified_norm(pr, o.K, o.gamma) for o in out]
+        row.update(peer_time=peer_time, peer_gamma=float(min(verified)),
+                   peer_gamma_ab13dd=float(min(o.gamma for o in out)),
                    peer_iterations=int(sum(o.iterations for o in out)),
                    peer_stab_fail=int(sum(o.status == "stabilisation failed" for o in out)),
                    peer_time_limited=int(sum(o.status == "time limit" for o in out)))
     return row
+
+
+def _verified_norm(pr, K, gamma: float) -> float:
+    """The larger of ``gamma`` and :func:`synthesis.norms.hinf_norm` of ``Fl(P, K)`` (``inf`` for
+    an unstable loop)."""
+    import numpy as np
+
+    from synthesis import lft_lower
+    from synthesis.norms import hinf_norm
+
+    if not np.isfinite(gamma):
+        return float(gamma)
+    try:
+        return float(max(gamma, hinf_norm(lft_lower(pr.P, K, pr.nmeas, pr.ncon)).gamma))
+    except ValueError:  # unstable or ill-posed
+        return float("inf")
 
 
 def _fmt(x, w=11):
