@@ -497,7 +497,14 @@ class Evaluator:
         frequency ``w_d = |Im lambda|`` and ``w_d (1 -+ z)``, the half-power points of its
         resonance. A barely stable loop has resonances far narrower than the grid spacing
         (COMPleib ROC9 from a stabilised start: damping 1e-6, peaks 1e13): found from the poles,
-        they are peaks of the minimax from the first iteration."""
+        they are peaks of the minimax from the first iteration.
+
+        Closed-loop poles *outside* the grid's finite range (feedback can move poles far beyond
+        the open-loop ones the default grid comes from) add ``|lambda| (1/2, 1, 2)`` and, lightly
+        damped, the three frequencies above: between the last grid point and ``inf`` the response
+        is otherwise not sampled, and the minimax pushed the peak there (COMPleib ROC5: grid up to
+        34 rad/s, exact peak at 97 rad/s, 300 iterations without convergence and no
+        certification)."""
         lam = cl.lam
         if lam.size == 0:
             return self.omega
@@ -508,11 +515,13 @@ class Evaluator:
         fin = self.omega[np.isfinite(self.omega) & (self.omega > 0)]
         if fin.size == 0:
             return self.omega
-        sel = (z < self.LIGHT_DAMPING) & (lam.imag > 0) & (wd >= fin[0]) & (wd <= fin[-1])
-        if not sel.any():
+        outside = (mag > fin[-1]) | ((mag > 0) & (mag < fin[0]))
+        sel = (z < self.LIGHT_DAMPING) & (lam.imag > 0) & (((wd >= fin[0]) & (wd <= fin[-1])) | outside)
+        if not sel.any() and not outside.any():
             return self.omega
         zs = np.maximum(z[sel], 1e-12)
-        extra = np.concatenate([wd[sel], wd[sel] * (1 - zs), wd[sel] * (1 + zs)])
+        mo = mag[outside]
+        extra = np.concatenate([wd[sel], wd[sel] * (1 - zs), wd[sel] * (1 + zs), 0.5 * mo, mo, 2.0 * mo])
         return np.union1d(self.omega, extra)
 
     def _peaks(self, k: int, cl: ClosedLoop, sg: np.ndarray, om: np.ndarray, top: float, x, jac: bool) -> Peaks:
