@@ -575,3 +575,19 @@ def test_sqp_stability_margin_is_relative_to_the_largest_pole_and_explicit_margi
     assert sqp_stability_margin([slow]) == STAB_EPS
     with pytest.raises(ValueError, match="stability_margin"):
         hinfstruct(scalar_stable_plant(), 1, 1, starts=1, stability_margin=0.0)
+
+
+def test_evaluator_samples_a_closed_loop_resonance_beyond_the_grid():
+    """A closed-loop resonance far above the last finite grid frequency (the grid ends at 1 rad/s,
+    the mode is at 100 rad/s, damping 0.02) is sampled from the closed-loop poles and refined to
+    its analytic peak 1 / (2 z sqrt(1 - z^2)) at w_n sqrt(1 - 2 z^2) (refinement to 1e-7 in
+    log w: value to ~1e-10; rtol 1e-8). Without it the largest piece was the DC gain, 1."""
+    wn, z = 100.0, 0.02
+    A = [[0.0, 1.0], [-wn**2, -2 * z * wn]]
+    P = control.ss(A, [[0.0, 0.0], [wn**2, 1.0]], [[1.0, 0.0], [1.0, 0.0]], np.zeros((2, 2)))
+    omega = np.concatenate([[0.0], np.logspace(-2, 0, 20), [np.inf]])
+    ev, ctrl = _evaluator(P, 1, 1, omega)
+    peaks, alpha, _ = ev.evaluate(np.zeros(1), False)  # K = 0: the open loop
+    j = int(np.argmax(peaks[0].s))
+    assert peaks[0].s[j] == pytest.approx(1 / (2 * z * np.sqrt(1 - z * z)), rel=1e-8)
+    assert peaks[0].w[j] == pytest.approx(wn * np.sqrt(1 - 2 * z * z), rel=1e-5)
