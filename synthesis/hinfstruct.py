@@ -24,13 +24,7 @@ Method:
   SQP (:func:`synthesis._minimax.minimax_sqp`: a QP over the pieces near the maximum, damped
   BFGS of the Lagrangian, exact-penalty line search with a second-order correction);
 * only stable loops are evaluated: at an unstable trial point the line search steps back, so
-  every iterate is stable; the QP carries the linearised spectral abscissa ``<= -eps``, ``eps``
-  (:func:`sqp_stability_margin`) ``1e-4`` times the largest open-loop pole magnitude (at most
-  10 % of the smallest): a loop closer to the imaginary axis than that, at the plant's own time
-  scale, is treated as on the stability boundary (with ``eps = 1e-6`` the iterates of COMPleib
-  ROC2, ROC10, HE3 drifted to abscissae of ``-1e-5..-1e-3`` and crawled along the boundary for
-  hundreds of iterations, or stopped on it; with the margin their best of 5 starts went from
-  77.6, 0.147, 0.823 to 13.3, 0.080, 0.809); a
+  every iterate is stable; the QP carries the linearised spectral abscissa ``<= -eps``; a
   backtracking trial point whose sampled (unrefined) maxima already put its merit above the
   acceptance level is rejected without refining its peaks or computing gradients (the refined
   peaks are never below the samples, so the decision is the same);
@@ -77,7 +71,7 @@ from .norms import hinf_norm
 from .tunable import Block, Gain, StateSpace, compile_controller
 
 __all__ = ["HinfstructResult", "StartRecord", "GoalResult", "hinfstruct", "lft_lower", "default_grid",
-           "auto_gain_scale", "sqp_stability_margin"]
+           "auto_gain_scale"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -170,33 +164,6 @@ def auto_gain_scale(P: control.StateSpace, nmeas: int, ncon: int, nk: int = 0) -
     with np.errstate(divide="ignore", invalid="ignore"):
         S = rho / np.outer(b, c)
     return np.where(np.isfinite(S) & (S > 0), S, 1.0)
-
-
-#: the SQP's stability margin relative to the largest nonzero open-loop pole magnitude, and its
-#: cap relative to the smallest (see :func:`sqp_stability_margin`)
-SQP_MARGIN_REL = 1e-4
-SQP_MARGIN_CAP = 1e-1
-#: the stabilising phase's target abscissa is ``-2`` times this, and the floor of the SQP margin
-STAB_EPS = 1e-6
-
-
-def sqp_stability_margin(plants: Sequence[control.StateSpace], floor: float = STAB_EPS) -> float:
-    """Default stability margin ``eps`` of the SQP of :func:`hinfstruct` (rad/s).
-
-    The iterates keep the linearised spectral abscissa of every closed loop ``<= -eps`` (a loop
-    already above it may not move closer to the axis; modes that feedback cannot move are not
-    affected). ``eps = max(floor, min(SQP_MARGIN_REL * p_max, SQP_MARGIN_CAP * p_min))`` with
-    ``p_max``, ``p_min`` the largest and smallest nonzero pole magnitudes of the (open-loop)
-    plants: the same relative margin at any time scale, but never more than 10 % of the slowest
-    mode's own magnitude (the VEGA design plant: poles from 0.045 to 2e4 rad/s, margin 4.5e-3;
-    uncapped, 2 rad/s moved its tuned Kzd by 0.14 %).
-    """
-    mags = [np.abs(np.linalg.eigvals(ss_matrices(p)[0])) for p in plants if p.nstates]
-    mags = np.concatenate(mags) if mags else np.zeros(0)
-    mags = mags[mags > 1e-10 * max(1.0, float(np.max(mags, initial=0.0)))]
-    if mags.size == 0:
-        return float(floor)
-    return max(float(floor), min(SQP_MARGIN_REL * float(np.max(mags)), SQP_MARGIN_CAP * float(np.min(mags))))
 
 
 # --------------------------------------------------------------------------------------------
@@ -480,7 +447,6 @@ class _Problem:
     eps: float
     stab_retries: int
     max_iter: int
-    sqp_eps: float = 0.0  # the SQP's margin (max(eps, this) is used)
 
     def build(self):
         ctrl = compile_controller(self.block, self.ncon, self.nmeas, self.auto_scale)
@@ -633,7 +599,7 @@ def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) ->
     point = None
     certified, gamma_ex, gamma_gr, w_pk, worst_goal, norm_cert = False, np.inf, np.inf, np.nan, np.nan, False
     while True:
-        adapter = _Adapter(ev, prob.n_obj, g_scale, max(prob.eps, prob.sqp_eps))
+        adapter = _Adapter(ev, prob.n_obj, g_scale, prob.eps)
         res = minimax_sqp(adapter, x, ctrl.lb, ctrl.ub, tol=prob.opt_tol, f_floor=f_floor, f_target=f_stop,
                           max_iter=max(prob.max_iter - iters, 1), state=state, p0=point, screening=True)
         iters += res.iterations
@@ -773,7 +739,7 @@ def hinfstruct(
     tol: float = 1e-3,
     opt_tol: float | None = None,
     max_refine: int = 10,
-    stability_margin: float | None = None,
+    stability_margin: float = 1e-6,
     stab_retries: int = 6,
     max_iter: int = 300,
     workers: int = 1,
@@ -823,12 +789,8 @@ def hinfstruct(
         Relative stationarity tolerance of the SQP on the grid (default ``tol / 100``).
     max_refine : int
         Maximum number of grid refinements per start.
-    stability_margin : float, optional
-        ``eps`` (rad/s) of the SQP's linearised constraint ``spectral abscissa(A_cl) <= -eps``
-        and, times 2, the stabilising phase's target abscissa. Default: the stabilising phase
-        stops at ``-2e-6`` and the SQP keeps :func:`sqp_stability_margin` of the plants
-        (``1e-4`` times the largest nonzero open-loop pole magnitude, at most ``0.1`` times the
-        smallest, at least ``1e-6``).
+    stability_margin : float
+        ``eps`` of the linearised constraint ``spectral abscissa(A_cl) <= -eps``.
     stab_retries : int
         Attempts of the stabilising phase per start.
     max_iter : int
@@ -905,14 +867,9 @@ def hinfstruct(
         raise ValueError("omega must be a non-empty array of frequencies >= 0 (np.inf allowed)")
     grid = np.unique(grid)
     opt_tol = float(tol) / 100.0 if opt_tol is None else float(opt_tol)
-    if stability_margin is None:
-        eps, sqp_eps = STAB_EPS, sqp_stability_margin(plants + goal_plants)
-    else:
-        eps, sqp_eps = float(stability_margin), 0.0
-        if not (eps > 0 and np.isfinite(eps)):
-            raise ValueError(f"stability_margin must be positive and finite, got {stability_margin!r}")
     prob = _Problem(plants + goal_plants, len(plants), goal_names, int(nmeas), int(ncon), block, auto, grid,
-                    float(tol), opt_tol, int(max_refine), eps, int(stab_retries), int(max_iter), sqp_eps)
+                    float(tol), opt_tol, int(max_refine), float(stability_margin), int(stab_retries),
+                    int(max_iter))
     ctrl, parts = prob.build()
 
     # random starts: all drawn first from one stream (as before: the same starts for a static

@@ -564,19 +564,6 @@ def test_transfer_function_plant_is_refused_with_a_message():
             hinfstruct(bad, 1, 1)
 
 
-def test_sqp_stability_margin_is_relative_to_the_largest_pole_and_explicit_margins_are_kept():
-    from synthesis.hinfstruct import SQP_MARGIN_REL, STAB_EPS, sqp_stability_margin
-
-    # poles -1 and -300 (and a plant without states): 1e-4 * 300; a slow plant gets the floor
-    fast = control.ss(np.diag([-1.0, -300.0]), np.ones((2, 2)), np.ones((2, 2)), np.zeros((2, 2)))
-    slow = control.ss(np.diag([-1e-3]), np.ones((1, 2)), np.ones((2, 1)), np.zeros((2, 2)))
-    static = control.ss([], [], [], np.ones((2, 2)))
-    assert sqp_stability_margin([fast, static]) == pytest.approx(SQP_MARGIN_REL * 300.0, rel=1e-12)
-    assert sqp_stability_margin([slow]) == STAB_EPS
-    with pytest.raises(ValueError, match="stability_margin"):
-        hinfstruct(scalar_stable_plant(), 1, 1, starts=1, stability_margin=0.0)
-
-
 def test_evaluator_samples_a_closed_loop_resonance_beyond_the_grid():
     """A closed-loop resonance far above the last finite grid frequency (the grid ends at 1 rad/s,
     the mode is at 100 rad/s, damping 0.02) is sampled from the closed-loop poles and refined to

@@ -24,11 +24,6 @@ from synthesis.norms import hinf_norm  # noqa: E402
 #: of 5 starts (AC4 0.935467, AC7 0.0650922, AC17 6.61246, NN2 2.22158; the issue measured 2.2216
 #: for NN2 with the grid moved off the pole)
 BEST_KNOWN = {"AC4": 0.935467, "AC7": 0.0650922, "AC15": 15.2, "AC17": 6.61246, "NN2": 2.22158}
-#: problems whose minimax used to drift to the stability boundary (SQP margin 1e-6: iterates at
-#: abscissae -1e-5..-1e-3 crawling along it or stopping on it): ROC2 gave 77.57 and HE3 0.8229,
-#: against the peer's best of the same 5 starts (the logged benchmark run of 2026-12-15, the
-#: oracle) 71.745 and 0.809625
-BOUNDARY = {"ROC2": 71.745, "HE3": 0.809625}
 
 
 @pytest.mark.parametrize("name", sorted(BEST_KNOWN))
@@ -43,18 +38,3 @@ def test_compleib_problem_within_one_percent_of_the_best_known(name):
     assert np.max(np.linalg.eigvals(cl.A).real) < 0
     assert res.gamma == pytest.approx(hinf_norm(cl).gamma, rel=1e-9)
     assert res.gamma_grid <= res.gamma * (1 + 1e-6)
-
-
-@pytest.mark.parametrize("name", sorted(BOUNDARY))
-def test_compleib_problem_that_drifted_to_the_stability_boundary(name):
-    from synthesis.hinfstruct import sqp_stability_margin
-
-    pr = problems.load(name)
-    res = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0)
-    assert res.success
-    assert res.gamma <= 1.01 * BOUNDARY[name]
-    cl = lft_lower(pr.P, res.K, pr.nmeas, pr.ncon)
-    assert res.gamma == pytest.approx(hinf_norm(cl).gamma, rel=1e-9)
-    # the returned loop keeps the SQP's margin (its linearised constraint, so up to the
-    # curvature of the abscissa over the last step: 10 %)
-    assert np.max(np.linalg.eigvals(cl.A).real) <= -0.9 * sqp_stability_margin([pr.P])
