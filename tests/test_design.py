@@ -14,7 +14,7 @@ import pytest
 import vegasim
 from synthesis import hinf_norm, lft_lower
 from synthesis.weights import RAD2DEG, ConstantWeight, ShapingWeight, db2mag, diag
-from vegasim.design import (baseline_h1, DISTURBANCES, ERRORS, DesignWeights, design_plant, load_weights, save_weights,
+from vegasim.design import (baseline_filters, baseline_h1, DISTURBANCES, ERRORS, DesignWeights, design_plant, load_weights, save_weights,
                             tune_point, unweighted_plant)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -159,7 +159,7 @@ def tuned50(m):
 
 
 def test_gamma_is_exact_norm(m, tuned50):
-    P = design_plant(m, 50.0, tuned50.weights, h1=baseline_h1(m, 50.0))
+    P = design_plant(m, 50.0, tuned50.weights, h1=baseline_h1(m, 50.0), filters=baseline_filters(m, 50.0))
     cl = lft_lower(P, tuned50.K.reshape(1, 4), 4, 1)
     assert np.max(np.linalg.eigvals(cl.A).real) < 0
     g = hinf_norm(cl).gamma
@@ -174,7 +174,7 @@ def test_structured_not_below_full_order(m, tuned50):
     hinfsyn needs D12 full column rank and D21 full row rank: D12 (beta_c -> W_u) already is;
     D21 (d -> y) has full row rank through the noise. The Pade/W_psi_ins poles are fine; the
     rigid drift integrator (pole at 0) is shifted by 1e-6 (tiny regularisation for this check only)."""
-    P = design_plant(m, 50.0, tuned50.weights, h1=baseline_h1(m, 50.0))
+    P = design_plant(m, 50.0, tuned50.weights, h1=baseline_h1(m, 50.0), filters=baseline_filters(m, 50.0))
     A = np.asarray(P.A) - 1e-6 * np.eye(P.nstates)
     Pr = control.ss(A, P.B, P.C, P.D)
     with warnings.catch_warnings():
@@ -216,13 +216,17 @@ def test_legacy_recovery_stored_weights(m, t):
     gains) reproduces the stored legacy gains (``gains.csv`` of the same command, 0.1 %: the
     certification tolerance 1e-4 on gamma leaves the gains free to about that) and the recorded
     mismatch to the baseline ``vegasim.baseline.baseline_gains``; where the record says the
-    calibration reached 1 %, the gains are within 1 % of the baseline."""
+    calibration reached 1 %, the gains are within 1 % of the baseline. The design plant is the one
+    the file records (``meta.bending_filters``; absent: made before the bending filters entered the
+    design plant, without them): whether it is today's default is
+    ``test_stored_legacy_weights_have_the_default_design_plant``."""
     import pandas as pd
 
     doc = json.loads(LEGACY_WEIGHTS.read_text())
     w = load_weights(LEGACY_WEIGHTS)[t]
     Kb = _baseline(m)[t]
-    tp = tune_point(m, t, w, starts=5, seed=0)
+    filters = "baseline" if doc["meta"].get("bending_filters", False) else None
+    tp = tune_point(m, t, w, starts=5, seed=0, filters=filters)
     g = pd.read_csv(LEGACY_WEIGHTS.parent / "gains.csv", comment="#")
     Ks = g.loc[np.isclose(g["t"], t), ["Kp", "Kd", "Kz", "Kzd"]].to_numpy().ravel()
     np.testing.assert_allclose(tp.K, Ks, rtol=1e-3)
@@ -247,17 +251,20 @@ def test_weight_elasticities_h_u(m):
 @pytest.mark.slow
 def test_calibration_t50(m):
     """From the Table 3 guidelines, four weights (the paper's tuned kind) recover the baseline;
-    the weights the paper fixes (W_psic 1 deg, W_w 10 m/s, h_u = Kp, ...) do not move."""
-    from vegasim.design import CAL_CANDIDATES, PAPER_FIXED, calibrate_point
+    the weights the paper fixes (W_psic 1 deg, W_w 10 m/s, h_u = Kp H1(inf), ...) do not move.
+    The design plant has the baseline's H1 and H3 H4 (the default): without H3 H4 this point
+    stalled at 10.4 %."""
+    from vegasim.design import CAL_CANDIDATES, PAPER_FIXED, calibrate_point, h1_hf_gain
 
     Kb = _baseline(m)[50.0]
     c = calibrate_point(m, 50.0, Kb)
     assert c.max_rel_error < 0.01, c.rel_error
     assert c.weights.S_max > 1
-    g = DesignWeights.from_guidelines(*Kb)
+    h_u = abs(Kb[0]) * h1_hf_gain(baseline_h1(m, 50.0))
+    g = DesignWeights.from_guidelines(*Kb).replace(h_u=h_u)
     for p in PAPER_FIXED:
         assert getattr(c.weights, p) == getattr(g, p), p
-    assert c.weights.W_psic == 1.0 and c.weights.W_w == 10.0 and c.weights.h_u == pytest.approx(abs(Kb[0]))
+    assert c.weights.W_psic == 1.0 and c.weights.W_w == 10.0 and c.weights.h_u == pytest.approx(h_u)
     moved = [p for p in CAL_CANDIDATES if getattr(c.weights, p) != getattr(g, p)]
     assert len(c.params) == 4 and set(moved) <= set(p for h in c.history for p in h["params"])
 

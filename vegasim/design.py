@@ -31,12 +31,35 @@ Weights (eq. 24-33, all angles scaled to deg by 180/pi so the bounds read in deg
   ``l_u = beta_max`` [deg] and ``h_u = Kp H1(inf)`` [deg/deg] (fixed by the controller structure: at
   high frequency ``beta_c/psi_c = Kp H1(inf)``, Table 3; ``H1(inf) = 1`` without H1).
 
-Fixed structure: the gains are tuned with the baseline's lead-lag ``H1`` of the point on the
-attitude measurement (:func:`baseline_h1`; ``beta_c = Kp H1 psi_e + Kd psi_dot_e + ...``), the law
-they are flown with. H1 acts in the rigid band (its corners at 0.15-0.9 times the attitude
-bandwidth): without it in the design model the rigid problem tunes a different law and the
-calibration stalled at 4-20 % at four of the nine points (measured); the bending filters H3, H4
-stay out of the rigid design model, as in the paper.
+Fixed structure: the gains are tuned with the baseline's fixed filters of the point in the
+rigid design plant, the law they are flown with (:mod:`vegasim.controller`,
+``beta_c = H4 H3 [Kp H1 psi_e + Kd psi_dot_e + Kz z_e + Kzd z_dot_e]``):
+
+* the lead-lag ``H1`` on the attitude measurement (:func:`baseline_h1`, :func:`with_h1`). H1 acts
+  in the rigid band (its corners at 0.15-0.9 times the attitude bandwidth): without it the rigid
+  problem tunes a different law and the calibration stalled at 4-20 % at four of the nine points
+  (measured);
+* the bending filters ``H3`` (notch, mode 1) and ``H4`` (low-pass, upper modes) in series at the
+  TVC command, between the tuned law's output ``beta_c`` and the delay and actuator
+  (:func:`baseline_filters`, ``filters=`` of :func:`design_plant`; ``"baseline"`` by default in
+  :func:`tune_point` and :func:`calibrate_point`). Their notch and low-pass sit at 13-31 rad/s,
+  but their phase lag reaches down to the attitude crossover: 10-25 deg there on vv05-like, an
+  equivalent delay of 100-235 ms (180 ms at 50 s), much more than the 39 ms transport delay and the
+  actuator the rigid plant already carries. The baseline rule designed its gains with them in the
+  loop; without them the rigid problem tunes for a loop with ~0.2 s less lag, and the calibration
+  stalled at 6.5-15.9 % at 5, 40, 50 and 90 s (measured: 10.4 % at 50 s; with H3 H4, 0.36 %).
+  The rigid-body and sensor models stay the paper's (``modes=0``: the bending modes themselves are
+  not in the design plant; the Table 2 margins of the flexible loop are checked afterwards, or
+  imposed as hard goals by :func:`margin_goals`).
+
+Both depart from the paper, whose design model (Fig. 7) leaves all H filters out: the paper's own
+filters are its, not ours, and may cost less phase at its crossover. ``W_u`` weights the
+controller output ``beta_c`` *before* H3 H4 (the error output ``beta_c`` is the tuned law's
+``u``): that is the signal the paper's ``W_u`` shapes (``l_u`` on its LF level, ``h_u`` on the
+high-frequency ``beta_c/psi_c``), and its structural HF level stays ``h_u = Kp H1(inf)``
+(weighting the filtered command instead would make ``h_u`` depend on ``H4(inf) = 0`` and put the
+notch's dip into the actuation bound). ``filters=None`` restores the paper's rigid design model
+(``vega tune --no-bending-filters``).
 
 Legacy recovery (:func:`calibrate_point`): the weights the paper fixes (:data:`PAPER_FIXED`,
 ``h_u = Kp H1(inf)`` among them) stay fixed; four of the weights it tunes (:data:`CAL_CANDIDATES`) are
@@ -70,7 +93,8 @@ __all__ = ["DesignWeights", "mission_bounds", "design_plant", "unweighted_plant"
            "calibrate_point", "calibrate_schedule", "CalibrationResult", "save_weights", "load_weights",
            "WIND_LEVELS", "weight_elasticities", "refine_gauss_newton", "select_parameters", "PAPER_FIXED",
            "CAL_CANDIDATES", "ELASTICITY_PARAMS", "baseline_h1", "h1_hf_gain", "margin_goals",
-           "flexible_design_loop", "S_BOUND", "with_h1"]
+           "flexible_design_loop", "S_BOUND", "with_h1", "baseline_filters", "bending_filter_ss",
+           "BENDING_FILTER_KEYS"]
 
 DISTURBANCES = ("psi_c", "psi_dot_c", "z_c", "z_dot_c", "v_w", "psi_n", "psi_dot_n", "z_n", "z_dot_n")
 ERRORS = ("psi_e", "psi_ins", "z_ins", "z_dot_ins", "Qalpha", "beta_c")
@@ -193,15 +217,20 @@ def _actuation(mission: Mission) -> control.StateSpace:
     return control.series(pade_delay(delay_value(mission)), tvc_actuator(mission))
 
 
-def unweighted_plant(mission: Mission, t: float, wind: str | None = None) -> control.StateSpace:
+def unweighted_plant(mission: Mission, t: float, wind: str | None = None,
+                     filters: dict | None = None) -> control.StateSpace:
     """Generalised plant ``P(s)`` of Fig. 8 without ``W_in``/``W_out`` (wind filter included).
 
     Inputs ``DISTURBANCES + (beta_c,)`` (SI; with ``wind`` the fifth input is the unit white
     noise ``n_w`` into the Dryden filter instead of ``v_w`` [m/s]); outputs
-    ``ERRORS + MEASUREMENTS``.
+    ``ERRORS + MEASUREMENTS``. ``filters`` (:func:`baseline_filters`): the fixed bending filters
+    ``H3 H4`` in series between the controller output ``beta_c`` and the delay and actuator; the
+    error output ``beta_c`` stays the controller output (before the filters).
     """
     G = linearise(mission, t, modes=0)  # inputs beta, beta_ddot, v_w; outputs Qa, psi, psid, z, zd
     act = _actuation(mission)
+    if filters is not None:
+        act = control.series(bending_filter_ss(filters), act)
     M = diag(act, np.eye(1))  # [beta_c, v_w] -> [beta, beta_ddot, v_w]
     core = control.series(M, G)  # inputs [beta_c, v_w]
     A, Bc, Cc, Dc = (np.asarray(x, float) for x in (core.A, core.B, core.C, core.D))
@@ -263,7 +292,8 @@ def mission_bounds(mission: Mission) -> dict:
 
 
 def design_plant(mission: Mission, t: float, weights: DesignWeights | None = None,
-                 wind: str | None = None, h1: tuple[float, float] | None = None) -> control.StateSpace:
+                 wind: str | None = None, h1: tuple[float, float] | None = None,
+                 filters: dict | None = None) -> control.StateSpace:
     """Weighted generalised plant ``P~ = diag(W_out, I) P diag(W_in, I)`` (Fig. 8).
 
     Parameters
@@ -279,6 +309,12 @@ def design_plant(mission: Mission, t: float, weights: DesignWeights | None = Non
         measurement (the tuned law is then ``beta_c = Kp H1 psi_e + Kd psi_dot_e + ...``, the
         structure the gains are flown with, :mod:`vegasim.controller`); ``None``: no H1.
         :func:`baseline_h1` gives the baseline's.
+    filters : dict, optional
+        The fixed bending filters ``H3`` (notch) and ``H4`` (low-pass) of the control law at the
+        TVC command (:func:`baseline_filters` gives the baseline's: keys
+        :data:`BENDING_FILTER_KEYS`), in series between the tuned law's output ``beta_c`` and
+        the delay and actuator; ``W_u`` still weights ``beta_c`` before the filters. ``None``:
+        no filters (the paper's rigid design model).
 
     Returns
     -------
@@ -286,7 +322,7 @@ def design_plant(mission: Mission, t: float, weights: DesignWeights | None = Non
     outputs ``ERRORS + MEASUREMENTS``; the last 4 outputs and the last input are ``y`` and ``u``.
     """
     w = weights if weights is not None else DesignWeights.for_mission(mission)
-    P = unweighted_plant(mission, t, wind)
+    P = unweighted_plant(mission, t, wind, filters=filters)
     qa = float(mission.qalpha_max(operating_point(mission, t).mach))
     Win = diag(*w.input_weights(), np.eye(1))
     Wout = diag(*w.output_weights(qa), np.eye(4))
@@ -356,6 +392,57 @@ def baseline_h1(mission: Mission, t: float) -> tuple[float, float] | None:
     return None
 
 
+#: the parameters of the fixed bending filters of :func:`design_plant` (``filters``): the fields of
+#: :class:`vegasim.controller.ControllerPoint` that define ``H3`` and ``H4`` (rad/s, dampings)
+BENDING_FILTER_KEYS = ("notch_w", "notch_zn", "notch_zd", "lp_w", "lp_zeta")
+
+
+def baseline_filters(mission: Mission, t: float) -> dict | None:
+    """The baseline's bending filters at the design time ``t``: ``{notch_w, notch_zn, notch_zd,
+    lp_w, lp_zeta}`` (rad/s and dampings, :data:`BENDING_FILTER_KEYS`; ``None`` when the mission
+    has no baseline rule or ``t`` is not one of its points)."""
+    from .baseline import baseline_schedule
+
+    try:
+        sched = baseline_schedule(mission)
+    except (ValueError, FileNotFoundError):
+        return None
+    for p in sched.points:
+        if abs(p.t - t) < 1e-9:
+            return {k: float(getattr(p, k)) for k in BENDING_FILTER_KEYS}
+    return None
+
+
+def bending_filter_ss(filters: dict) -> control.StateSpace:
+    """``H4 H3`` of :mod:`vegasim.controller` (:func:`vegasim.controller.filter_tfs`, the law the
+    gains are flown with) for the parameters ``filters`` (keys :data:`BENDING_FILTER_KEYS`;
+    ``notch_w = 0`` or ``lp_w = 0`` disables that filter), as a SISO state space."""
+    from .controller import ControllerPoint, filter_tfs
+
+    if not isinstance(filters, dict) or set(filters) != set(BENDING_FILTER_KEYS):
+        raise ValueError(f"filters must be a dict with the keys {BENDING_FILTER_KEYS}, got {filters!r}")
+    vals = {k: float(filters[k]) for k in BENDING_FILTER_KEYS}
+    bad = [k for k, v in vals.items() if not math.isfinite(v) or v < 0 or (k in ("notch_zd", "lp_zeta") and v == 0)]
+    if bad:
+        raise ValueError(f"filters: {bad[0]} must be finite and non-negative (dampings of poles positive), "
+                         f"got {vals[bad[0]]!r}")
+    f = filter_tfs(ControllerPoint(0.0, 0.0, 0.0, 0.0, 0.0, **vals))
+    return control.ss(f["H4"] * f["H3"])
+
+
+def _resolve_fixed(mission: Mission, t: float, h1, filters):
+    """``h1`` and ``filters`` with ``"baseline"`` replaced by the baseline's at ``t``."""
+    if isinstance(h1, str):
+        if h1 != "baseline":
+            raise ValueError(f"h1 must be 'baseline', None or (w_z, w_p), got {h1!r}")
+        h1 = baseline_h1(mission, t)
+    if isinstance(filters, str):
+        if filters != "baseline":
+            raise ValueError(f"filters must be 'baseline', None or a dict of {BENDING_FILTER_KEYS}, got {filters!r}")
+        filters = baseline_filters(mission, t)
+    return h1, filters
+
+
 def h1_hf_gain(h1: tuple[float, float] | None) -> float:
     """High-frequency gain ``w_p / w_z`` of H1 (1 without H1): ``beta_c/psi_c -> Kp H1(inf)``,
     the structural ``h_u`` of ``W_u``."""
@@ -364,7 +451,7 @@ def h1_hf_gain(h1: tuple[float, float] | None) -> float:
 
 def tune_point(mission: Mission, t: float, weights: DesignWeights | None = None, wind: str | None = None,
                starts: int = 5, seed: int = 0, omega: np.ndarray | None = None, h1="baseline",
-               **kw) -> TunePoint:
+               filters="baseline", **kw) -> TunePoint:
     """Structured H-infinity tuning of ``K = [Kp, Kd, Kz, Kzd]`` at one design time.
 
     Random starts in the box :data:`K_BOUNDS` (never the baseline gains), scaled by
@@ -372,11 +459,8 @@ def tune_point(mission: Mission, t: float, weights: DesignWeights | None = None,
     ``gamma`` is the exact H-infinity norm of the weighted closed loop (a local optimum).
     """
     w = weights if weights is not None else DesignWeights.for_mission(mission)
-    if isinstance(h1, str):
-        if h1 != "baseline":
-            raise ValueError(f"h1 must be 'baseline', None or (w_z, w_p), got {h1!r}")
-        h1 = baseline_h1(mission, t)
-    P = design_plant(mission, t, w, wind, h1=h1)
+    h1, filters = _resolve_fixed(mission, t, h1, filters)
+    P = design_plant(mission, t, w, wind, h1=h1, filters=filters)
     om = _grid(P) if omega is None else omega
     kw.setdefault("tol", TUNE_TOL)
     kw.setdefault("K_scale", K_SCALE)
@@ -405,6 +489,8 @@ CAL_CANDIDATES = ("W_psidc", "S_max", "z_max", "z_dot_max", "W_zc", "W_zdc")
 ELASTICITY_PARAMS = CAL_CANDIDATES + ("h_u", "W_psic", "W_w", "qalpha_max", "w_u", "w_psi")
 #: the calibration keeps every weight within this factor of its starting value
 CAL_RANGE = 30.0
+#: the smallest ``S_max`` the calibration takes (a sensitivity peak must exceed 1)
+S_MAX_FLOOR = 1.05
 #: default target of the calibration: largest relative gain mismatch (1 %)
 CAL_TOL = 1e-2
 
@@ -453,7 +539,7 @@ def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], wei
                     starts: int = 5, seed: int = 0, cal_starts: int = 2, tol: float = CAL_TOL,
                     wind: str | None = None, hinf_tol: float = 1e-4,
                     candidates: Sequence[str] = CAL_CANDIDATES, iters: int = 12,
-                    reselect: int = 3) -> CalibrationResult:
+                    reselect: int = 3, filters="baseline") -> CalibrationResult:
     """Calibrate four weights so that tuning recovers ``K_baseline`` (legacy recovery, Sec. 3.3).
 
     The paper fine-tuned its weights by hand, with the weights of :data:`PAPER_FIXED` fixed;
@@ -478,12 +564,12 @@ def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], wei
     gains) and ``rel_error`` is the mismatch of *that* tuning, reported whatever it is.
     """
     Kb = np.asarray(K_baseline, float).ravel()
-    h1 = baseline_h1(mission, t)
+    h1, filters = _resolve_fixed(mission, t, "baseline", filters)
     h_u = abs(float(Kb[0])) * h1_hf_gain(h1)  # HF gain of beta_c/psi_c: Kp H1(inf)
     w_start = (weights0 if weights0 is not None
                else DesignWeights.from_guidelines(*Kb, **mission_bounds(mission)).replace(h_u=h_u))
     kw = dict(cal_starts=cal_starts, seed=seed, tol=tol, wind=wind, hinf_tol=hinf_tol, candidates=candidates,
-              iters=iters, reselect=reselect)
+              iters=iters, reselect=reselect, filters=filters)
     w, err, n_tot, params, hist = _calibrate_from(mission, t, Kb, w_start, h1, **kw)
     if h1 is not None and np.max(np.abs(err)) >= tol / 2:
         # a second start: calibrate without H1 (h_u = Kp), then with H1 from those weights; kept
@@ -496,19 +582,19 @@ def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], wei
             hist = hist + [{**x, "second_start": stage} for x in h_]
         if np.max(np.abs(eh)) < np.max(np.abs(err)):
             w, err, params = wh, eh, ph
-    tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed, h1=h1)
+    tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed, h1=h1, filters=filters)
     return CalibrationResult(float(t), w, tp.K, Kb, tp.gamma, (tp.K - Kb) / np.abs(Kb), n_tot + 1,
                              tuple(params), tuple(hist))
 
 
 def _calibrate_from(mission, t, Kb, w_start, h1, cal_starts, seed, tol, wind, hinf_tol, candidates, iters,
-                    reselect):
+                    reselect, filters=None):
     """Steps 1-4 of :func:`calibrate_point` from ``w_start`` with the fixed ``h1``:
     ``(weights, rel_error, tunings, params, history)``."""
     lo = {p: _param_value(mission, t, w_start, p) / CAL_RANGE for p in candidates}
     hi = {p: _param_value(mission, t, w_start, p) * CAL_RANGE for p in candidates}
     if "S_max" in lo:
-        lo["S_max"] = max(lo["S_max"], 1.05)
+        lo["S_max"] = max(lo["S_max"], S_MAX_FLOOR)
     w, n_tot, hist = w_start, 0, []
     err = np.full(4, np.inf)
     params: tuple = ()
@@ -516,12 +602,12 @@ def _calibrate_from(mission, t, Kb, w_start, h1, cal_starts, seed, tol, wind, hi
     step = 0.05
     for _ in range(reselect + 1):
         J = weight_elasticities(mission, t, w, params=candidates, step=step, starts=cal_starts, seed=seed,
-                                hinf_tol=hinf_tol, wind=wind, h1=h1)
+                                hinf_tol=hinf_tol, wind=wind, h1=h1, filters=filters)
         n_tot += 2 * len(candidates)
         params = select_parameters(J, exclude=tried)
         w1, e1, n1 = refine_gauss_newton(mission, t, Kb, w, params=params, iters=iters, tol=tol,
                                          starts=cal_starts, seed=seed, hinf_tol=hinf_tol, wind=wind,
-                                         J=J.loc[list(params)], bounds=(lo, hi), h1=h1)
+                                         J=J.loc[list(params)], bounds=(lo, hi), h1=h1, filters=filters)
         n_tot += n1
         hist.append({"params": list(params), "max_rel_error": float(np.max(np.abs(e1))), "tunings": n1})
         if np.max(np.abs(e1)) < np.max(np.abs(err)):
@@ -615,7 +701,7 @@ def _param_value(mission: Mission, t: float, w: DesignWeights, name: str) -> flo
 def weight_elasticities(mission: Mission, t: float, weights: DesignWeights,
                         params: Sequence[str] | None = None, step: float = 0.05, starts: int = 2,
                         seed: int = 0, hinf_tol: float = 1e-4, wind: str | None = None,
-                        h1="baseline") -> pd.DataFrame:
+                        h1="baseline", filters="baseline") -> pd.DataFrame:
     """Measured elasticities ``d log|K_j| / d log w_i`` of the tuned gains at ``t``.
 
     Central differences in log weight (``w exp(+-step)``), each side tuned by :func:`tune_point`
@@ -627,12 +713,18 @@ def weight_elasticities(mission: Mission, t: float, weights: DesignWeights,
     rows = {}
     for p in params:
         v = _param_value(mission, t, weights, p)
+        vals = [v * math.exp(step), v * math.exp(-step)]
+        if p == "S_max" and vals[1] <= 1.0:
+            # a sensitivity peak must exceed 1: near the calibration's floor (1.05) the lower side
+            # stays at min(S_max, floor) and the difference is one-sided (1.05 e^-0.05 < 1 was an
+            # error that stopped the calibration)
+            vals[1] = min(v, S_MAX_FLOOR)
         lk = []
-        for sgn in (1.0, -1.0):
-            tp = tune_point(mission, t, weights.replace(**{p: v * math.exp(sgn * step)}), wind=wind, h1=h1,
+        for x in vals:
+            tp = tune_point(mission, t, weights.replace(**{p: x}), wind=wind, h1=h1, filters=filters,
                             starts=starts, seed=seed, tol=hinf_tol)
             lk.append(np.log(np.abs(tp.K)))
-        rows[p] = (lk[0] - lk[1]) / (2 * step)
+        rows[p] = (lk[0] - lk[1]) / math.log(vals[0] / vals[1])
     return pd.DataFrame.from_dict(rows, orient="index", columns=list(GAINS))
 
 
@@ -640,7 +732,7 @@ def refine_gauss_newton(mission: Mission, t: float, K_baseline: Sequence[float],
                         params: Sequence[str], iters: int = 12, tol: float = 1e-2,
                         starts: int = 2, seed: int = 0, hinf_tol: float = 1e-4, max_step: float = 0.5,
                         wind: str | None = None, J: pd.DataFrame | None = None,
-                        bounds: tuple[dict, dict] | None = None, h1="baseline"
+                        bounds: tuple[dict, dict] | None = None, h1="baseline", filters="baseline"
                         ) -> tuple[DesignWeights, np.ndarray, int]:
     """Newton steps on the log weights ``params`` with the Jacobian of the measured elasticities.
 
@@ -656,7 +748,7 @@ def refine_gauss_newton(mission: Mission, t: float, K_baseline: Sequence[float],
 
     def ev(w):
         n[0] += 1
-        tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed, tol=hinf_tol, h1=h1)
+        tp = tune_point(mission, t, w, wind=wind, starts=starts, seed=seed, tol=hinf_tol, h1=h1, filters=filters)
         return np.log(np.abs(tp.K)) - np.log(np.abs(Kb)), (tp.K - Kb) / np.abs(Kb)
 
     def move(w, dx):
@@ -665,12 +757,12 @@ def refine_gauss_newton(mission: Mission, t: float, K_baseline: Sequence[float],
             v = _param_value(mission, t, w, p) * math.exp(d)
             if bounds is not None:
                 v = min(max(v, bounds[0][p]), bounds[1][p])
-            new[p] = max(v, 1.05) if p == "S_max" else v
+            new[p] = max(v, S_MAX_FLOOR) if p == "S_max" else v
         return w.replace(**new)
 
     if J is None:
         J = weight_elasticities(mission, t, weights, params=params, starts=starts, seed=seed,
-                                hinf_tol=hinf_tol, wind=wind, h1=h1)
+                                hinf_tol=hinf_tol, wind=wind, h1=h1, filters=filters)
         n[0] += 2 * len(params)
     Jm = J.loc[list(params)].to_numpy(float).T  # gains x params
     w = weights

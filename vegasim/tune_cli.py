@@ -3,7 +3,12 @@
 ``--design legacy`` recovers the baseline: weights from the Table 3 guidelines, calibrated
 automatically per point (:func:`vegasim.design.calibrate_point`) unless ``--weights FILE`` gives
 stored calibrated weights. ``--design wind-moderate|wind-severe`` uses the legacy weights with
-the Dryden filter at the wind input and ``W_w = 3``. Writes ``gains.csv`` (``t, v_ng, Kp, Kd, Kz,
+the Dryden filter at the wind input and ``W_w = 3``. Every design's rigid design plant carries
+the baseline's fixed filters of the point, the law the gains are flown with: H1 on the attitude
+measurement and the bending filters H3 H4 at the TVC command (:func:`vegasim.design.design_plant`;
+``--no-bending-filters`` leaves H3 H4 out, the paper's rigid design model). ``weights.json``
+records which (``meta.bending_filters``), and stored weights made with the other design plant are
+refused (a file without the record predates the filters: made without them). Writes ``gains.csv`` (``t, v_ng, Kp, Kd, Kz,
 Kzd``, baseline filters, ``gamma`` (gridded lower bound), ``gamma_exact``), ``weights.json`` and
 the figures (Fig. 9 for legacy, Fig. 12-13 for the wind designs).
 """
@@ -47,6 +52,52 @@ def find_legacy_weights(mission=None) -> pathlib.Path:
                      + "; run 'vega tune --design legacy' first or give --weights FILE")
 
 
+def weights_bending_filters(path) -> bool:
+    """``meta.bending_filters`` of a weights JSON (:func:`vegasim.design.save_weights`): whether its
+    design plant had the bending filters H3 H4; a file without the record predates the option and
+    was made without them (``False``). A one-line ValueError naming the file if it cannot be read."""
+    import json
+
+    p = pathlib.Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{p}: cannot read weights JSON: {exc}") from None
+    meta = doc.get("meta", {}) if isinstance(doc, dict) else {}
+    v = meta.get("bending_filters", False) if isinstance(meta, dict) else False
+    if not isinstance(v, bool):
+        raise ValueError(f"{p}: meta.bending_filters must be true or false, got {v!r}")
+    return v
+
+
+def check_weights_design_plant(path, bending: bool) -> None:
+    """Refuse stored weights calibrated on another design plant than this run's (with or without
+    the bending filters H3 H4): the weights are calibrated *for* a plant, and tuning another with
+    them gives neither design's gains. One-line ValueError naming the file and the remedy."""
+    stored = weights_bending_filters(path)
+    if stored != bending:
+        have = "with" if stored else "without"
+        want = "with" if bending else "without"
+        fix = ("omit --no-bending-filters" if stored else "pass --no-bending-filters")
+        raise ValueError(f"{path}: weights calibrated {have} the bending filters H3 H4 in the design plant, "
+                         f"this run tunes {want} them: recalibrate with 'vega tune --design legacy' "
+                         f"(same filter option) or {fix}")
+
+
+def design_filters_record(m, times, bending: bool) -> dict:
+    """The fixed filters of each point's design plant, for ``weights.json``: the baseline's H1
+    ``(h1_wz, h1_wp)`` and, with ``bending``, its H3 H4 parameters (rad/s, dampings)."""
+    from .design import baseline_filters, baseline_h1
+
+    out = {}
+    for t in times:
+        h1 = baseline_h1(m, t)
+        rec = {"h1": None if h1 is None else [float(x) for x in h1]}
+        rec["bending"] = baseline_filters(m, t) if bending else None
+        out[f"{t:g}"] = rec
+    return out
+
+
 def _baseline(m):
     """Baseline gains DataFrame and schedule (:mod:`vegasim.baseline`)."""
     from .baseline import baseline_gains, baseline_schedule
@@ -68,13 +119,14 @@ def _init_worker(mission_name: str) -> None:
 
 
 def _job(args, mission=None):
-    t, wdict, wind, starts, seed, Kb, calibrate, hard = args
+    t, wdict, wind, starts, seed, Kb, calibrate, hard, bending = args
     from .design import DesignWeights, calibrate_point, margin_goals, tune_point
 
     m = mission if mission is not None else _WORKER_MISSION
     w = DesignWeights.from_dict(wdict) if wdict is not None else None
+    filters = "baseline" if bending else None
     if calibrate:
-        c = calibrate_point(m, t, Kb, weights0=w, starts=starts, seed=seed)
+        c = calibrate_point(m, t, Kb, weights0=w, starts=starts, seed=seed, filters=filters)
         return t, c.weights.to_dict(), c.K.tolist(), float("nan"), float(c.gamma)
     kw = {}
     if hard:  # the nominal Table 2 margins of the flexible loop with the baseline's filters
@@ -82,16 +134,19 @@ def _job(args, mission=None):
 
         pt = [p for p in baseline_schedule(m).points if abs(p.t - t) < 1e-9][0]
         kw["constraints"] = margin_goals(m, t, pt)
-    tp = tune_point(m, t, w, wind=wind, starts=starts, seed=seed, **kw)
+    tp = tune_point(m, t, w, wind=wind, starts=starts, seed=seed, filters=filters, **kw)
     return t, tp.weights.to_dict(), tp.K.tolist(), tp.gamma_grid, tp.gamma
 
 
 def tune_schedule(mission_name: str, times, weights: dict, wind=None, starts=5, seed=0, workers=1,
-                  K_baseline: dict | None = None, calibrate=False, progress=True, hard_goals=False) -> pd.DataFrame:
+                  K_baseline: dict | None = None, calibrate=False, progress=True, hard_goals=False,
+                  bending_filters: bool = True) -> pd.DataFrame:
     """Tune (or calibrate and tune) every design time; returns ``t, Kp, Kd, Kz, Kzd, gamma,
     gamma_exact`` and a ``weights`` column of dicts. ``gamma`` is the gridded bound (NaN after a
     calibration), ``gamma_exact`` the exact norm. ``hard_goals``: the nominal Table 2 margins of
-    the flexible loop with the baseline's filters as hard goals (:func:`vegasim.design.margin_goals`)."""
+    the flexible loop with the baseline's filters as hard goals (:func:`vegasim.design.margin_goals`).
+    ``bending_filters``: the baseline's H3 H4 at the TVC command of the design plant
+    (:func:`vegasim.design.design_plant` ``filters``; ``False``: the paper's rigid model without them)."""
     from tqdm import tqdm
 
     import vegasim
@@ -100,7 +155,8 @@ def tune_schedule(mission_name: str, times, weights: dict, wind=None, starts=5, 
     # one-line error rather than as a broken worker pool
     m = vegasim.load_mission(mission_name)
     jobs = [(float(t), weights[float(t)].to_dict() if weights.get(float(t)) is not None else None,
-             wind, starts, seed, None if K_baseline is None else K_baseline[float(t)], calibrate, hard_goals)
+             wind, starts, seed, None if K_baseline is None else K_baseline[float(t)], calibrate, hard_goals,
+             bool(bending_filters))
             for t in times]
     rows = []
     bar = tqdm(total=len(jobs), desc="design points", disable=not progress)
@@ -154,8 +210,10 @@ def cmd_tune(args) -> int:
     if missing_b:
         raise ValueError(f"--points {missing_b[0]:g}: not a design point of the baseline "
                          f"({', '.join(f'{t:g}' for t in Kb)} s)")
+    bending = not args.no_bending_filters
     if wfile is not None:
         weights = load_weights(wfile)
+        check_weights_design_plant(wfile, bending)
         missing = [t for t in times if t not in weights]
         if missing:
             raise ValueError(f"{wfile}: no weights for t = {missing}")
@@ -181,7 +239,7 @@ def cmd_tune(args) -> int:
 
         t0 = time.perf_counter()
         cal = calibrate_schedule(args.mission, times, Kb, anchor=anchor, workers=args.workers,
-                                 starts=args.starts, seed=args.seed)
+                                 starts=args.starts, seed=args.seed, filters="baseline" if bending else None)
         weights = {t: c.weights for t, c in cal.items()}
         cal_params = {f"{t:g}": list(c.params) for t, c in cal.items()}
         print(f"calibration: {time.perf_counter() - t0:.0f} s, "
@@ -193,7 +251,7 @@ def cmd_tune(args) -> int:
               "flexible loop with the baseline's filters (vegasim.design.margin_goals)")
     df = tune_schedule(args.mission, times, weights, wind=wind,
                        starts=args.starts, seed=args.seed, workers=args.workers, K_baseline=Kb,
-                       calibrate=calibrate, hard_goals=hard)
+                       calibrate=calibrate, hard_goals=hard, bending_filters=bending)
     used = {float(r.t): DesignWeights.from_dict(r.weights) for r in df.itertuples()}
     rel = {f"{r.t:g}": float(np.max(np.abs((np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) - Kb[r.t]) / np.abs(Kb[r.t]))))
            for r in df.itertuples()}
@@ -229,7 +287,8 @@ def cmd_tune(args) -> int:
     print("Table 2 nominal: " + ("every margin met at every point" if not fails
                                   else "NOT MET: " + ", ".join(fails)))
     meta = {"design": args.design, "mission": m.name, "seed": args.seed, "starts": args.starts,
-            "hard_goals": bool(hard), "table2_nominal_met": not fails, "table2_nominal_failures": fails,
+            "hard_goals": bool(hard), "bending_filters": bending,
+            "design_filters": design_filters_record(m, times, bending), "table2_nominal_met": not fails, "table2_nominal_failures": fails,
             "source": portable_path(wfile) if wfile else "calibrated (vegasim.design.calibrate_schedule)",
             "baseline_source": getattr(base_df, "attrs", {}).get("source", "vegasim.baseline"),
             "K_baseline": {f"{t:g}": [float(k) for k in Kb[t]] for t in times},
@@ -286,6 +345,9 @@ def register(sub, common) -> None:
                          "outwards from it (default the middle design time); also the figures' point")
     sp.add_argument("--no-hard-goals", action="store_true",
                     help="wind designs: tune without the Table 2 margin hard goals (the objective alone)")
+    sp.add_argument("--no-bending-filters", action="store_true",
+                    help="leave the baseline's bending filters H3 H4 out of the rigid design plant (the paper's "
+                         "design model; default: in it, at the TVC command, the law the gains are flown with)")
 
     def run(args):
         if args.out is None:
