@@ -1,7 +1,8 @@
 """The VEGA structured H-infinity design problem of Fig. 7-8 (paper Sec. 3, 4.1).
 
 Generalised plant at one design time ``t`` (rigid body and nozzle, no bending: ``modes=0``;
-nominal TVC actuator and 2nd-order Pade delay)::
+nominal TVC actuator and 2nd-order Pade delay; the baseline's fixed filters H1, H3 H4 of the
+point, see *Fixed structure*)::
 
     d = [psi_c, psi_dot_c, z_c, z_dot_c, v_w, psi_n, psi_dot_n, z_n, z_dot_n]   (scaled by W_in)
     u = beta_c
@@ -46,8 +47,11 @@ rigid design plant, the law they are flown with (:mod:`vegasim.controller`,
   but their phase lag reaches down to the attitude crossover: 10-25 deg there on vv05-like, an
   equivalent delay of 100-235 ms (180 ms at 50 s), much more than the 39 ms transport delay and the
   actuator the rigid plant already carries. The baseline rule designed its gains with them in the
-  loop; without them the rigid problem tunes for a loop with ~0.2 s less lag, and the calibration
-  stalled at 6.5-15.9 % at 5, 40, 50 and 90 s (measured: 10.4 % at 50 s; with H3 H4, 0.36 %).
+  loop; without them the rigid problem tunes for a loop with ~0.2 s less lag. Measured on
+  vv05-like (fresh ``vega tune --design legacy``, max relative gain error): without H3 H4,
+  0.09-0.47 % at 20-30 and 60-80 s but 6.5 / 10.4 / 14.2 / 15.9 % at 40 / 50 / 5 / 90 s; with
+  them, 0.03-0.44 % at all seven points 20-80 s, 6.0 % at 90 s and 15.1 % at 5 s, where the
+  mismatch is a local minimum over all six :data:`CAL_CANDIDATES` (no Gauss-Newton descent).
   The rigid-body and sensor models stay the paper's (``modes=0``: the bending modes themselves are
   not in the design plant; the Table 2 margins of the flexible loop are checked afterwards, or
   imposed as hard goals by :func:`margin_goals`).
