@@ -384,16 +384,22 @@ def with_h1(P: control.StateSpace, h1: tuple[float, float] | None) -> control.St
 def baseline_h1(mission: Mission, t: float) -> tuple[float, float] | None:
     """``(w_z, w_p)`` [rad/s] of the baseline's H1 at the design time ``t`` (``None`` when the
     mission has no baseline rule, ``t`` is not one of its points, or its H1 is the identity)."""
+    p = _baseline_point(mission, t)
+    if p is None or p.h1_wz == p.h1_wp:
+        return None
+    return float(p.h1_wz), float(p.h1_wp)
+
+
+def _baseline_point(mission: Mission, t: float):
+    """The baseline's :class:`vegasim.controller.ControllerPoint` at the design time ``t``
+    (``None`` when the mission has no baseline rule or ``t`` is not one of its points)."""
     from .baseline import baseline_schedule
 
     try:
         sched = baseline_schedule(mission)
     except (ValueError, FileNotFoundError):
         return None
-    for p in sched.points:
-        if abs(p.t - t) < 1e-9:
-            return None if p.h1_wz == p.h1_wp else (float(p.h1_wz), float(p.h1_wp))
-    return None
+    return next((p for p in sched.points if abs(p.t - t) < 1e-9), None)
 
 
 #: the parameters of the fixed bending filters of :func:`design_plant` (``filters``): the fields of
@@ -405,16 +411,8 @@ def baseline_filters(mission: Mission, t: float) -> dict | None:
     """The baseline's bending filters at the design time ``t``: ``{notch_w, notch_zn, notch_zd,
     lp_w, lp_zeta}`` (rad/s and dampings, :data:`BENDING_FILTER_KEYS`; ``None`` when the mission
     has no baseline rule or ``t`` is not one of its points)."""
-    from .baseline import baseline_schedule
-
-    try:
-        sched = baseline_schedule(mission)
-    except (ValueError, FileNotFoundError):
-        return None
-    for p in sched.points:
-        if abs(p.t - t) < 1e-9:
-            return {k: float(getattr(p, k)) for k in BENDING_FILTER_KEYS}
-    return None
+    p = _baseline_point(mission, t)
+    return None if p is None else {k: float(getattr(p, k)) for k in BENDING_FILTER_KEYS}
 
 
 def bending_filter_ss(filters: dict) -> control.StateSpace:
