@@ -31,7 +31,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import vegasim  # noqa: E402
-from vegasim.design import K_SCALE, DesignWeights, baseline_h1, design_plant, load_weights, tune_point  # noqa: E402
+from vegasim.design import (K_SCALE, DesignWeights, baseline_filters, baseline_h1, design_plant,  # noqa: E402
+                            load_weights, tune_point)
 from vegasim.tune_cli import tune_schedule  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
@@ -65,7 +66,7 @@ def main() -> None:
     print(f"weights: {wsrc}")
     t = 50.0
     tune_point(m, t, W[t], starts=1, seed=123)  # warm-up (IPOPT loading) not timed
-    P = design_plant(m, t, W[t], h1=baseline_h1(m, t))  # the plant tune_point solves (baseline H1 fixed)
+    P = design_plant(m, t, W[t], h1=baseline_h1(m, t), filters=baseline_filters(m, t))  # the plant tune_point solves (baseline H1, H3 H4 fixed)
     # interleaved rounds, the minimum of each reported (as timeit does; see interleaved_rounds)
     tps = []
 

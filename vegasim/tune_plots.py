@@ -47,11 +47,12 @@ def fig9_figure(mission, t, weights, K_base, K_tuned, omega=None) -> Figure:
 
     from synthesis import lft_lower
     from synthesis.weights import diag
-    from .design import baseline_h1, unweighted_plant, with_h1
+    from .design import baseline_filters, baseline_h1, unweighted_plant, with_h1
     from .operating_point import operating_point
 
     om = np.logspace(-3, 3, 600) if omega is None else omega
-    P = unweighted_plant(mission, t)
+    # the loop the gains are flown in: the baseline's H3 H4 at the TVC command (as tune_point)
+    P = unweighted_plant(mission, t, filters=baseline_filters(mission, t))
     Win = diag(*weights.input_weights(), np.eye(1))
     import control
 
