@@ -40,6 +40,14 @@ Bending filters (the paper's roles, Sec. 2.4)
 * H1: lead-lag ``(s/w_z + 1)/(s/w_p + 1)`` on the attitude path (the paper: "H1 improves the
   low-frequency rigid-body stability margins"), ``w_z = h1_z w``, ``w_p = h1_p w``.
 
+These roles are binding for the paper's vehicle (vv05-like), not for another launcher: a mission
+may choose its own architecture in ``[baseline]`` (:func:`architecture`: ``notch_mode``,
+``lp_mode``, ``phase_modes``), with its physical reason recorded there. The bundled vega-c-like
+phase-stabilises mode 1 (H4 just above it turns the mode's loop phase away from -1 for a few
+degrees of lag at crossover) and notches mode 2; a phase-stabilised mode is then held to the DMf
+bound instead of GMf, nominally with slack and at the flag corners (:data:`CORNERS` and
+:data:`PHASE_CORNERS`) against the dispersed bound.
+
 Per-mission rule
 ----------------
 The rule parameters of each design point live in the mission folder, ``baseline_rule.csv``
@@ -47,7 +55,7 @@ The rule parameters of each design point live in the mission folder, ``baseline_
 (:func:`search_schedule`): a Nelder-Mead search per point of ``w, zeta`` and the filter
 parameters on a margin-violation cost with slack (:func:`rule_cost`: 1 dB and 15 ms of slack
 on the Table 2 nominal bounds, every bending mode gain-stabilised as the paper's architecture
-makes them, the bending peaks checked at flag corners (:data:`CORNERS`: bending frequencies at
+makes them, or phase-stabilised where the mission's architecture says so, the bending peaks checked at flag corners (:data:`CORNERS`: bending frequencies at
 +-1 with the modal shapes and the actuator bandwidth at +1) against the dispersed GMf bound, the attitude bandwidth pulled towards the mission's target
 ``[baseline] w_target``). The file records the hash of the mission inputs it was derived from
 (:mod:`vegasim.derived`); a stale or missing file is an error that says to run the search. The
@@ -69,7 +77,8 @@ from .operating_point import OperatingPoint, operating_point
 
 __all__ = ["BaselineRule", "BaselineRuleError", "RULE_FILE", "RULE_COLUMNS", "pd_gains", "drift_gains",
            "design_point", "baseline_schedule", "baseline_gains", "load_rules", "save_rules", "rule_at",
-           "rule_cost", "search_rule", "search_schedule"]
+           "rule_cost", "search_rule", "search_schedule", "architecture", "BASELINE_ARCHITECTURE",
+           "PHASE_CORNERS"]
 
 
 @dataclass(frozen=True)
@@ -81,7 +90,11 @@ class BaselineRule:
     ``notch_zn`` (zeros) and ``notch_zd`` (poles); H4 low-pass at ``lp_ratio * omega[lp_mode]``
     with damping ``lp_zeta`` (modes 1-based; ``lp_mode`` beyond the mission's modes uses the last);
     H1 lead-lag ``(s/w_z + 1)/(s/w_p + 1)`` on the attitude path with ``w_z = h1_z w``,
-    ``w_p = h1_p w`` (``h1_z == h1_p``: identity).
+    ``w_p = h1_p w`` (``h1_z == h1_p``: identity). The filter roles (``notch_mode``, ``lp_mode``,
+    and which modes are phase-stabilised) are the mission's (:func:`architecture`, optional
+    ``[baseline]`` fields ``notch_mode``, ``lp_mode``, ``phase_modes``; default the paper's: notch
+    on mode 1, low-pass referred to mode 2, every mode gain-stabilised); :func:`search_rule` keeps
+    them and moves the :data:`SEARCH_BOX` parameters.
     """
 
     w: float
@@ -278,21 +291,34 @@ CORNERS = tuple({"omega_q": s, "psi_pvp": 1.0, "dpsi_pvp": 1.0, "psi_ins": 1.0, 
                 for s in (-1.0, 1.0))
 
 
+#: extra flag corners for phase-stabilised modes (:func:`rule_cost` ``phase_modes``): the phase
+#: at a mode moves with its frequency, the delay and the actuator bandwidth, and its peak is lowest
+#: with every modal-shape flag at -1; the two corners turn the mode's phase either way (more lag:
+#: higher frequency, longer delay, slower actuator; less lag: the opposite)
+PHASE_CORNERS = tuple({"omega_q": s, "tau": s, "TVC": -s, "psi_pvp": -1.0, "dpsi_pvp": -1.0, "psi_ins": -1.0,
+                       "dpsi_ins": -1.0} for s in (-1.0, 1.0))
+
+
 def rule_cost(mission: Mission, t: float, rule: BaselineRule, corners=CORNERS,
-              w_target: float | None = None, detail: bool = False):
+              w_target: float | None = None, detail: bool = False, phase_modes=None,
+              phase_corners=PHASE_CORNERS):
     """Margin-violation cost of a rule at ``t`` (0 when every slacked bound is met).
 
     Terms (each in units of its bound's slack, so 1 = one slack missed): the Table 2 nominal
     margins with :data:`SLACK`; every bending mode gain-stabilised with its peak below the GMf bound
-    minus slack (the paper's architecture: H3 notches mode 1, H4 attenuates the upper modes); the
-    same peaks at the ``corners`` of the flags (default :data:`CORNERS`) below the dispersed GMf
-    bound; closed-loop stability; plus ``0.1 |ln(w / w_target)|`` (a preference,
-    never a requirement, for the mission's attitude bandwidth).
+    minus slack (the paper's architecture: H3 notches mode 1, H4 attenuates the upper modes), except
+    the ``phase_modes`` (default: the mission's, :func:`architecture`), which must be
+    phase-stabilised with their delay margin above the DMf bound plus slack (:func:`_mode_terms`);
+    the same checks at the ``corners`` of the flags (default :data:`CORNERS`, plus
+    ``phase_corners`` when a mode is phase-stabilised) against the dispersed GMf and DMf bounds;
+    closed-loop stability; plus ``0.1 |ln(w / w_target)|`` (a preference, never a requirement, for
+    the mission's attitude bandwidth).
     """
     from .loops import is_stable, nominal_requirements, point_margins
 
     req = nominal_requirements(mission)
     dreq = nominal_requirements(mission, "dispersed")
+    phase_modes = architecture(mission)["phase_modes"] if phase_modes is None else tuple(phase_modes)
     terms = {}
     try:
         pt = design_point(mission, t, rule)
@@ -301,13 +327,12 @@ def rule_cost(mission: Mission, t: float, rule: BaselineRule, corners=CORNERS,
         terms["lf_gm"] = max(0.0, req["lf_gm_db_min"] + SLACK["lf_gm_db_min"] - rr.lf_gm_db) if math.isfinite(rr.lf_gm_db) else 0.0
         terms["dm"] = (max(0.0, req["dm_s_min"] + SLACK["dm_s_min"] - rr.dm_s) / 0.01) if math.isfinite(rr.dm_s) else 10.0
         terms["hf_gm"] = max(0.0, rr.hf_gm_db - (req["hf_gm_db_max"] + SLACK["hf_gm_db_max"])) if math.isfinite(rr.hf_gm_db) else 0.0
-        gmf = req["gmf_db_max"] + SLACK["gmf_db_max"]
-        terms["modes"] = sum(max(0.0, pk - gmf) for pk in r.mode_peak_db)
+        terms["modes"] = sum(_mode_terms(r, req, SLACK, phase_modes))
         terms["stable"] = 0.0 if is_stable(mission, t, pt) else 5.0
         terms["corners"] = 0.0
-        for d in corners:
+        for d in tuple(corners) + (tuple(phase_corners) if phase_modes else ()):
             rc = point_margins(mission, t, pt, d)
-            terms["corners"] += sum(max(0.0, pk - dreq["gmf_db_max"]) for pk in rc.mode_peak_db)
+            terms["corners"] += sum(_mode_terms(rc, dreq, None, phase_modes))
             terms["corners"] += 0.0 if is_stable(mission, t, pt, d) else 5.0
     except ValueError:
         terms = {"invalid": 1e3}
@@ -317,12 +342,57 @@ def rule_cost(mission: Mission, t: float, rule: BaselineRule, corners=CORNERS,
     return (c, terms) if detail else c
 
 
+def _mode_terms(reading, req: dict, slack: dict | None, phase_modes) -> list[float]:
+    """Cost terms of each bending mode of a :class:`vegasim.loops.LoopReading` (units of slack).
+
+    A mode of ``phase_modes`` (1-based) must be phase-stabilised: its band peak above 0 dB (by
+    1 dB with ``slack``) and its delay margin above the DMf bound (plus slack; 5 ms = one unit);
+    without ``slack`` (a flag corner) a peak that falls below 0 dB is read as the margins read it,
+    gain-stabilised, against the GMf bound. Every other mode must be gain-stabilised below the GMf
+    bound (minus slack)."""
+    sg = slack["gmf_db_max"] if slack else 0.0
+    sd = slack["dmf_s_min"] if slack else 0.0
+    out = []
+    for i, (pk, dmf) in enumerate(zip(reading.mode_peak_db, reading.mode_dmf_s), start=1):
+        if i in phase_modes and (slack or pk > 0.0):
+            lack = max(0.0, req["dmf_s_min"] + sd - dmf) if math.isfinite(dmf) else 0.0
+            out.append(max(0.0, (1.0 if slack else 0.0) - pk) + lack / 0.005)
+        else:
+            out.append(max(0.0, pk - (req["gmf_db_max"] + sg)))
+    return out
+
+
+#: the paper's bending-filter architecture (Sec. 2.4), the default of a mission's ``[baseline]``:
+#: H3 notch on mode 1, H4 low-pass referred to mode 2, every mode gain-stabilised
+BASELINE_ARCHITECTURE = {"notch_mode": 1, "lp_mode": 2, "phase_modes": ()}
+
+
+def architecture(mission: Mission) -> dict:
+    """The mission's bending-filter architecture: ``notch_mode`` (H3), ``lp_mode`` (the mode H4's
+    ``lp_ratio`` refers to) and ``phase_modes`` (modes the baseline phase-stabilises; the others
+    are gain-stabilised), from the optional ``[baseline]`` fields of the same names (validated by
+    :func:`vegasim.mission.load_mission`), else :data:`BASELINE_ARCHITECTURE`."""
+    sec = mission.values.get("baseline") or {}
+    out = dict(BASELINE_ARCHITECTURE)
+    for k in ("notch_mode", "lp_mode"):
+        if k in sec:
+            out[k] = int(sec[k])
+    if "phase_modes" in sec:
+        v = sec["phase_modes"]
+        out["phase_modes"] = tuple(int(x) for x in (v if isinstance(v, tuple) else (v,)))
+    return out
+
+
 def _start_rule(mission: Mission, t: float) -> BaselineRule:
-    """The search's start: the mission's targets, generic filters, and for H1 a mild phase lead
-    a decade below the attitude bandwidth, where the low-frequency gain margin is read."""
+    """The search's start: the mission's targets and filter architecture (:func:`architecture`),
+    generic filters (a low-pass referred to a phase-stabilised mode starts above it, at 1.2 times
+    its frequency, well damped), and for H1 a mild phase lead a decade below the attitude
+    bandwidth, where the low-frequency gain margin is read."""
     g = _targets(mission)
+    arch = architecture(mission)
+    lp = {"lp_ratio": 1.2, "lp_zeta": 0.7} if arch["lp_mode"] in arch["phase_modes"] else {}
     return BaselineRule(w=g["w_target"], zeta=g["zeta_target"], w_drift=g["w_drift"], zeta_drift=g["zeta_drift"],
-                        h1_z=0.15, h1_p=0.25)
+                        notch_mode=arch["notch_mode"], lp_mode=arch["lp_mode"], h1_z=0.15, h1_p=0.25, **lp)
 
 
 def search_rule(mission: Mission, t: float, start: BaselineRule | None = None, maxfev: int = 400

@@ -171,7 +171,7 @@ def cmd_baseline(args) -> int:
     import vegasim
 
     from ._io import check_out_dir
-    from .baseline import baseline_schedule, rule_cost, save_rules, search_schedule
+    from .baseline import architecture, baseline_schedule, rule_cost, save_rules, search_schedule
 
     from ._io import results_dir
 
@@ -180,6 +180,10 @@ def cmd_baseline(args) -> int:
     if getattr(args, "search", False):
         print(f"searching the baseline rule of {m.name} at {len(m.design_points)} design points "
               f"({args.maxfev} cost evaluations per point, {args.workers} workers)")
+        a = architecture(m)
+        print(f"  filter architecture ([baseline] of mission.toml): H3 notch on mode {a['notch_mode']}, H4 low-pass "
+              f"referred to mode {a['lp_mode']}, phase-stabilised modes: "
+              f"{', '.join(map(str, a['phase_modes'])) or 'none (all gain-stabilised)'}")
         rules, costs = search_schedule(m, workers=args.workers, maxfev=args.maxfev)
         for t, r in rules.items():
             c, terms = rule_cost(m, t, r, w_target=m.value("baseline", "w_target"), detail=True)

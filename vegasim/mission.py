@@ -128,6 +128,9 @@ _PATTERNS: dict[str, tuple[re.Pattern, tuple[float | None, float | None]]] = {
     "mass": (re.compile(r"^[a-z][a-z0-9_]*$"), (0.0, 5.0e6)),
     # record-only stage lengths (UNUSED_FIELDS), within the vehicle length (cross-checked)
     "geometry": (re.compile(r"^[a-z][a-z0-9_]*_length$"), (0.0, 200.0)),
+    # optional bending-filter architecture of the baseline (vegasim.baseline.BASELINE_ARCHITECTURE):
+    # mode numbers 1-based (integers, checked against the bending table by _cross_checks)
+    "baseline": (re.compile(r"^(notch_mode|lp_mode|phase_modes)$"), (0.0, 100.0)),
 }
 
 # table name -> (required columns, first column strictly increasing, columns > 0)
@@ -480,9 +483,25 @@ def _check_table_ranges(m: Mission) -> None:
                                    "(structural damping of launcher modes is 0.005-0.05)")
 
 
+def _check_baseline_modes(m: Mission, toml: pathlib.Path) -> None:
+    """The optional ``[baseline]`` mode fields (``notch_mode``, ``lp_mode``, ``phase_modes``) are
+    whole mode numbers of the mission's bending model."""
+    sec = m.values.get("baseline", {})
+    for key in ("notch_mode", "lp_mode", "phase_modes"):
+        if key not in sec:
+            continue
+        vals = sec[key] if isinstance(sec[key], tuple) else (sec[key],)
+        for v in vals:
+            if v != int(v) or v < 1:
+                raise _err(toml, f"baseline.{key}", f"value {v:g} is not a mode number (1, 2, ...)")
+            if m.n_modes and v > m.n_modes:
+                raise _err(toml, f"baseline.{key}", f"mode {v:g} but the bending model has {m.n_modes} modes")
+
+
 def _cross_checks(m: Mission, toml: pathlib.Path) -> None:
     _check_table_ranges(m)
     _cross_check_scalars(m, toml)
+    _check_baseline_modes(m, toml)
     th, mp = m.tables.get("thrust"), m.tables.get("mass_properties")
     for nm in ("thrust", "mass_properties", "bending"):
         tab = m.tables.get(nm)
