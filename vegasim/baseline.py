@@ -291,12 +291,17 @@ CORNERS = tuple({"omega_q": s, "psi_pvp": 1.0, "dpsi_pvp": 1.0, "psi_ins": 1.0, 
                 for s in (-1.0, 1.0))
 
 
-#: extra flag corners for phase-stabilised modes (:func:`rule_cost` ``phase_modes``): the phase
+#: extra flag corners when a mode is phase-stabilised (:func:`rule_cost` ``phase_modes``): the phase
 #: at a mode moves with its frequency, the delay and the actuator bandwidth, and its peak is lowest
-#: with every modal-shape flag at -1; the two corners turn the mode's phase either way (more lag:
-#: higher frequency, longer delay, slower actuator; less lag: the opposite)
+#: with every modal-shape flag at -1; the first two corners turn the mode's phase either way (more
+#: lag: higher frequency, longer delay, slower actuator; less lag: the opposite). The third is
+#: :data:`CORNERS` at the nominal frequencies with the longest delay: a gain-stabilised mode between
+#: a low-pass tuned to the mode below and a notch can peak highest there, inside the frequency
+#: dispersion, not at its ends (vega-c-like mode 2 at 40 s: -2.1 dB at omega_q = 0 against -4.8 dB
+#: at +-1, first seen as a dispersed sample above the GMf bound)
 PHASE_CORNERS = tuple({"omega_q": s, "tau": s, "TVC": -s, "psi_pvp": -1.0, "dpsi_pvp": -1.0, "psi_ins": -1.0,
-                       "dpsi_ins": -1.0} for s in (-1.0, 1.0))
+                       "dpsi_ins": -1.0} for s in (-1.0, 1.0)) + (
+    {"omega_q": 0.0, "tau": 1.0, "TVC": 1.0, "psi_pvp": 1.0, "dpsi_pvp": 1.0, "psi_ins": 1.0, "dpsi_ins": 1.0},)
 
 
 def rule_cost(mission: Mission, t: float, rule: BaselineRule, corners=CORNERS,
