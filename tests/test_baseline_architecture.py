@@ -71,7 +71,7 @@ NEAR_MAX_Q = [30.0, 40.0, 50.0]
 
 
 def test_vegac_baseline_meets_table2_nominal_near_max_q(vegac):
-    """The points where the paper's architecture missed LF-GM (README, "Why LF-GM missed")."""
+    """The points where the paper's architecture missed LF-GM (README, "What the vega-c-like results say")."""
     table = margins_table(vegac, baseline_schedule(vegac), times=NEAR_MAX_Q)
     failed = {row.t: [c for c in table.columns if c.startswith("pass_") and not row[c]]
               for _, row in table.iterrows() if not row["pass_all"]}
@@ -81,21 +81,30 @@ def test_vegac_baseline_meets_table2_nominal_near_max_q(vegac):
 
 @pytest.mark.parametrize("t", NEAR_MAX_Q)
 def test_vegac_each_filter_does_its_job(vegac, t):
-    """H4 (just above mode 1) turns mode 1's phase away from -1 and H3 notches mode 2: without
-    H4 mode 1's delay margin falls below the DMf bound (or the loop is unstable); without H3 mode
-    2 rises above the GMf bound."""
-    from vegasim.loops import is_stable
+    """H4 (just above mode 1) turns mode 1's phase away from -1 and H3 notches mode 2.
+
+    Oracle: with both filters mode 1 is phase-stabilised above the nominal DMf bound and above
+    the dispersed one at the phase corners, mode 2 below GMf; without H4 (H3 kept) a nominal
+    Table 2 bound is missed (measured: HF-GM -1.3 to -3.9 dB, the rigid loop's gain beyond
+    crossover) and mode 1's delay margin at one of the phase corners falls below the dispersed
+    DMf bound (measured 6-13 ms against 20 ms); without H3 mode 2 rises above the GMf bound."""
+    from vegasim.baseline import PHASE_CORNERS
 
     rule = rule_at(vegac, t)
     assert (rule.notch_mode, rule.lp_mode) == (2, 1)
     pt = design_point(vegac, t)
     wq = vegasim.operating_point(vegac, t).omega_q
     assert pt.notch_w == pytest.approx(rule.notch_ratio * wq[1]) and pt.lp_w == pytest.approx(rule.lp_ratio * wq[0])
-    req = nominal_requirements(vegac)
+    req, dreq = nominal_requirements(vegac), nominal_requirements(vegac, "dispersed")
+
+    def corner_dmf(p):
+        return min(point_margins(vegac, t, p, d).mode_dmf_s[0] for d in PHASE_CORNERS)
+
     full = point_margins(vegac, t, pt)
     assert full.mode_phase_stabilised[0] and full.mode_dmf_s[0] >= req["dmf_s_min"]
+    assert corner_dmf(pt) >= dreq["dmf_s_min"]
     no_lp = dataclasses.replace(pt, lp_w=0.0)
-    r = point_margins(vegac, t, no_lp)
-    assert not is_stable(vegac, t, no_lp) or r.mode_dmf_s[0] < req["dmf_s_min"]
+    assert not all(point_margins(vegac, t, no_lp).check(req).values())
+    assert corner_dmf(no_lp) < dreq["dmf_s_min"]
     no_notch = point_margins(vegac, t, dataclasses.replace(pt, notch_w=0.0))
     assert full.mode_peak_db[1] <= req["gmf_db_max"] < no_notch.mode_peak_db[1]
