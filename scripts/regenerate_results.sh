@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerate every bundled result of the vv05-like mission under results/ with today's code, in
 # dependency order (mission tables -> baseline -> margins -> designs -> campaigns -> flights).
-# About 45-60 min on 2 cores (vega-c-like's baseline search alone is 10 min). Run from the
+# About 45-60 min on 2 cores (vega-c-like's baseline search alone is 10-26 min). Run from the
 # repository root in the project's environment.
 set -euo pipefail
 export MPLBACKEND=Agg
