@@ -616,7 +616,8 @@ class _UpperSolver:
         return _Scalings(np.diag(t_in * c).astype(complex), np.diag(t_out * c).astype(complex),
                          np.zeros((self.S.n_in, self.S.n_out), complex))
 
-    def solve(self, M: np.ndarray, warm: "_Warm | None", tol: float, max_eval: int):
+    def solve(self, M: np.ndarray, warm: "_Warm | None", tol: float, max_eval: int,
+              cold: _Scalings | None = None):
         """Minimise the pencil's largest eigenvalue for ``M``.
 
         From ``warm`` (the previous frequency's point, coordinates and BFGS inverse Hessian)
@@ -625,11 +626,12 @@ class _UpperSolver:
         already lower; the better result is kept. Along a grid the warm start is usually much
         the better one, but near lightly damped resonances, where the optimal ``D`` changes
         fast, a warm start carried over many frequencies was seen to stall 27 % above the cold
-        result. Without ``warm``, the cold start gets ``max_eval``. Returns
+        result. Without ``warm``, the cold start gets ``max_eval``. ``cold``: the Osborne
+        balancing of ``M`` if already computed. Returns
         ``(lambda_max, scalings, v, warm)`` with ``v`` the top generalised eigenvector
         (original coordinates, unit norm) and ``warm`` the state for the next frequency.
         """
-        cold = self.osborne(M)
+        cold = self.osborne(M) if cold is None else cold
         Mt_c = self.transformed(M, cold)
         x_c = self.pack_G(cold.Gt)
         lam_c = self.lam_max(x_c, Mt_c)[0]
@@ -1257,7 +1259,7 @@ def _certify(us: _UpperSolver, M: np.ndarray, lam: float, sc: _Scalings, nM: flo
 
 
 def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eval: int = 200,
-          lower: bool = True, local_search: bool = True, refine: int = 3, random_starts: int = 3,
+          lower: bool = True, local_search: bool | str = "peak", refine: int = 3, random_starts: int = 3,
           seed: int = 0, progress: bool | None = None) -> MuResult:
     """Structured singular value bounds with repeated real scalars (MATLAB ``mussv``).
 
@@ -1279,8 +1281,14 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         Evaluations of the D-G objective per frequency (each one Hermitian eigenproblem).
     lower : bool
         Compute lower bounds (power iteration and real eigenvalues).
-    local_search : bool
-        Refine the lower bound by IPOPT (CasADi) where it is below the upper bound.
+    local_search : {'peak', 'everywhere', 'off'} or bool
+        Where the lower bound is refined by IPOPT (CasADi) local searches. ``'peak'`` (default):
+        after the sweep, at the frequencies in decreasing order of the upper bound, as long as
+        the upper bound exceeds the largest lower bound found so far (only there can a search
+        raise the peak lower bound, the number robust stability reads); elsewhere the lower
+        bound is the power iteration's or a real eigenvalue's. ``'everywhere'`` (or ``True``):
+        at every frequency in the sweep where the gap is open (tighter off-peak lower bounds,
+        several times slower on large structures). ``'off'`` (or ``False``): none.
     refine : int
         After the sweep, the ``refine`` frequencies with the largest upper bounds get a second
         pass: the upper-bound optimisation continues (``2 max_eval`` more evaluations at
@@ -1330,6 +1338,10 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         raise ValueError(f"mussv: tol must be in (0, 1), got {tol}")
     if int(max_eval) < 1:
         raise ValueError(f"mussv: max_eval must be >= 1, got {max_eval}")
+    modes = {True: "everywhere", False: "off", "peak": "peak", "everywhere": "everywhere", "off": "off"}
+    if not isinstance(local_search, (bool, str)) or local_search not in modes:
+        raise ValueError(f"mussv: local_search must be 'peak', 'everywhere', 'off' or a bool, got {local_search!r}")
+    search = modes[local_search] if lower else "off"
     nw = H.shape[0]
     us = _UpperSolver(S)
     ls = _LowerSolver(S)
@@ -1352,6 +1364,8 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     states: list = [None] * nw
     frames: list = [None] * nw
     best_c: list = [None] * nw
+    osb: list = [None] * nw
+    starts: list = [[] for _ in range(nw)]
 
     def keep(k, c):
         if c is not None and (best_c[k] is None or c.norm < best_c[k].norm):
@@ -1369,12 +1383,15 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 D_out[k], D_in[k] = np.eye(S.n_out), np.eye(S.n_in)
                 bar.update()
                 continue
-            lam, sc, v, warm = us.solve(Mk, warm, tol, int(max_eval))
+            osb[k] = us.osborne(Mk)
+            lam, sc, v, warm = us.solve(Mk, warm, tol, int(max_eval), cold=osb[k])
             upper[k], D_out[k], D_in[k], G[k], cert[k] = _certify(us, Mk, lam, sc, nM)
-            vecs[k], states[k], frames[k] = v, warm, _Frame.of(us, Mk, us.osborne(Mk), v)
+            vecs[k], states[k], frames[k] = v, warm, _Frame.of(us, Mk, osb[k], v)
             if lower:
-                keep(k, frames[k].back(ls, Mk, nM, _lower_bound(
-                    ls, frames[k].M, frames[k].nM, frames[k].v, frames[k].v_alt, prev, upper[k], local_search)))
+                fr = frames[k]
+                c, starts[k] = _lower_bound(ls, fr.M, fr.nM, fr.v, fr.v_alt, prev, upper[k],
+                                            search == "everywhere")
+                keep(k, fr.back(ls, Mk, nM, c))
                 prev = best_c[k] if best_c[k] is not None else prev
             bar.update()
         # second pass where it matters: at the frequencies of the largest upper bounds the
@@ -1388,7 +1405,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             if cand[0] >= upper[k]:
                 return False
             upper[k], D_out[k], D_in[k], G[k], cert[k] = cand
-            vecs[k], frames[k] = v, _Frame.of(us, H[k], us.osborne(H[k]), v)
+            vecs[k], frames[k] = v, _Frame.of(us, H[k], osb[k], v)
             return True
 
         for k in order:
@@ -1400,18 +1417,38 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             # and a cold start there: a warm state carried along the sweep can stall above the
             # cold optimum (VEGA loop at 60 s, its peak at 70 rad/s: 0.4775 warm, 0.4677 cold);
             # both bounds are certified, the smaller is kept
-            lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval))
+            lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval), cold=osb[k])
             if keep_upper(k, lam, sc, v, nM):
                 states[k] = st
-        if lower and local_search and refine > 0:
+        if search == "peak":
+            # local searches where they can raise the peak lower bound: in decreasing order of
+            # the upper bound while it exceeds the largest lower bound so far by more than the
+            # requested accuracy (upper[k] bounds whatever a search at k can find)
+            for k in np.argsort(-upper, kind="stable"):
+                if upper[k] <= low.max() * (1 + tol):
+                    break
+                if states[k] is None:
+                    continue
+                nM = float(np.linalg.norm(H[k], 2))
+                fr = frames[k]             # (the balancing, hence fr.M, is that of the sweep)
+                cand = list(starts[k])
+                if best_c[k] is not None and best_c[k].method == "warm":
+                    cand.append(fr.into(best_c[k]))
+                for j in (k - 1, k + 1):
+                    if 0 <= j < nw and best_c[j] is not None:
+                        st = ls.from_Q(fr.M, [val / best_c[j].norm for val in best_c[j].values], "local")[1]
+                        if st is not None:
+                            cand.append(st)
+                keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k])))
+        if search != "off" and refine > 0:
             for k in order:
-                if low[k] >= upper[k] * (1 - 1e-6):
+                if low[k] >= upper[k] * (1 - 1e-6) or (search == "peak" and upper[k] <= low.max() * (1 + tol)):
                     continue
                 nM = float(np.linalg.norm(H[k], 2))
                 seeds = [best_c[j] for j in (k - 1, k + 1) if 0 <= j < nw and best_c[j] is not None]
                 fr = frames[k]
                 keep(k, fr.back(ls, H[k], nM, _refine_lower(
-                    ls, fr.M, fr.nM, fr.to(best_c[k]), [fr.to(c) for c in seeds], upper[k],
+                    ls, fr.M, fr.nM, fr.into(best_c[k]), [fr.to(c) for c in seeds], upper[k],
                     int(random_starts), np.random.default_rng([seed, k]))))
     bar.close()
     if np.any(cert != "DG") and np.any(cert[cert != "zero"] != "DG"):
@@ -1457,6 +1494,14 @@ class _Frame:
     def to(self, c: _Candidate | None) -> _Candidate | None:
         """A candidate of ``M`` as one of ``Mt`` (same ``Delta``; the null vector is not used)."""
         return None if c is None else _Candidate(c.values, c.x, c.method, c.norm, c.residual, c.Delta)
+
+    def into(self, c: _Candidate | None) -> _Candidate | None:
+        """A verified candidate of ``M`` as one of ``Mt``, its null vector mapped too
+        (``xt = T_out x``)."""
+        if c is None:
+            return None
+        xt = np.linalg.solve(self.Ti_out, np.asarray(c.x, complex))
+        return _Candidate(c.values, xt, c.method, c.norm, c.residual, c.Delta)
 
     def back(self, ls: "_LowerSolver", M: np.ndarray, nM: float, c: _Candidate | None) -> _Candidate | None:
         """The candidate for the original ``M``, verified there (``None`` if it fails)."""
@@ -1508,17 +1553,18 @@ def _lower_bound(ls: _LowerSolver, M, nM, v, v_alt, prev, upper, local_search: b
             starts.append(s)
     verified = [c for c in exact if ls.verify(M, c, nM)]
     best = min(verified, key=lambda c: c.norm) if verified else None
+    cand = sorted(starts, key=lambda c: _cand_size(ls, c))[:1]
     if not local_search or (best is not None and 1.0 / best.norm >= upper * (1 - 1e-6)):
-        return best
+        return best, cand
     # local searches in this pass: from the largest eigenvalue of M Q (power iteration or the
     # previous frequency's worst case, whatever its phase) and from the previous frequency's
     # exact worst case if that is the best so far. (Starting from the exact candidates alone lost
     # the lower bound on the VEGA loop: there the real eigenvalue of M, mu >= 0.045, is a local
     # optimum, while the power iteration's start led to 0.20-0.63, within 1-25 % of the upper.)
-    cand = sorted(starts, key=lambda c: _cand_size(ls, c))[:1]
+    first = list(cand)
     if best is not None and best.method == "warm":
         cand.append(best)
-    return _local_from(ls, M, nM, cand, best, upper)
+    return _local_from(ls, M, nM, cand, best, upper), first
 
 
 def _refine_lower(ls: _LowerSolver, M, nM, best, seeds, upper, n_random: int,
