@@ -62,6 +62,7 @@ from typing import Sequence
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg.lapack import zheevd as _zheevd, ztrtrs as _ztrtrs
 
 __all__ = ["MuBlock", "BlockStructure", "MuResult", "mussv", "verify_upper", "verify_lower"]
 
@@ -284,6 +285,17 @@ def verify_upper(M: np.ndarray, beta: float, D_out: np.ndarray, D_in: np.ndarray
     return _pd_scaled(X, E)
 
 
+def _lower_inverse(L: np.ndarray, I: np.ndarray) -> np.ndarray:
+    """``L^-1`` for a C-ordered complex lower-triangular ``L``: the LAPACK call scipy's
+    ``solve_triangular(L, I, lower=True)`` makes (``trtrs`` on the transposed system, the same
+    rounding), without its wrapper's overhead (a third of the pencil's cost at n = 36). A
+    singular ``L`` gives non-finite entries."""
+    x, info = _ztrtrs(L.T, I, lower=0, trans=1)
+    if info != 0:
+        x = np.full(L.shape, np.nan, complex)
+    return x
+
+
 def _pd_scaled(X: np.ndarray, E: np.ndarray) -> bool:
     """Is the Hermitian ``X`` positive definite, whatever a Hermitian perturbation bounded
     entrywise by ``E``? Checked on the diagonally scaled ``S X S``."""
@@ -471,8 +483,8 @@ class _UpperSolver:
     def pencil(self, x: np.ndarray, Mt: np.ndarray):
         """Normalised Hermitian matrix ``L_in^-1 H L_in^-H`` of the pencil and the factors."""
         L_in, L_out, Gt = self.unpack(x)
-        Li_in = sla.solve_triangular(L_in, self.I_in, lower=True, check_finite=False)
-        Li_out = Li_in if self.square else sla.solve_triangular(L_out, self.I_out, lower=True, check_finite=False)
+        Li_in = _lower_inverse(L_in, self.I_in)
+        Li_out = Li_in if self.square else _lower_inverse(L_out, self.I_out)
         N = L_out.conj().T @ Mt @ Li_in.conj().T
         Gh = Li_in @ Gt @ Li_out.conj().T
         GN = Gh @ N
@@ -494,13 +506,15 @@ class _UpperSolver:
         """Soft maximum ``tau log sum exp(lambda_k / (lam_ref tau))`` and its gradient; records
         the best exact ``lambda_max`` seen in ``rec``. A non-finite trial point (overflow of
         the exponential parametrisation) gives ``+inf``, which the line search rejects."""
-        H, L_in, L_out, Li_in, Li_out, N, Gh = self.pencil(x, Mt)
+        H, L_in, L_out, Li_in, Li_out = self.pencil(x, Mt)[:5]
         if not np.all(np.isfinite(H)):
             return np.inf, np.zeros(self.n)
         if self._ill_conditioned(L_in, Li_in, L_out, Li_out):
             rec["capped"] = rec.get("capped", 0) + 1
             return np.inf, np.zeros(self.n)
-        lam, U = np.linalg.eigh(H)
+        lam, U, info = _zheevd(H, compute_v=1, lower=1)
+        if info != 0:
+            return np.inf, np.zeros(self.n)
         lmax = lam[-1]
         if lmax < rec["lam"]:
             rec["lam"], rec["x"] = lmax, x.copy()
@@ -511,27 +525,42 @@ class _UpperSolver:
         w = e / s
         act = w > 1e-14
         w = w[act] / lam_ref
+        # the gradient is low-rank (a = number of active eigenvalues, often 1-3):
+        # dD_out = Y diag(w) Y^H, dD_in = -V diag(w lam) V^H, dG = j-part of Y diag(w) V^H, and
+        # d/dL of trace(dD L L^H) = 2 dD L; only the entries of (dD L) at the parameters' positions
+        # are formed, as row-times-column sums of the thin factors
         V = Li_in.conj().T @ U[:, act]
         Y = Mt @ V
         Yw = Y * w
-        gD_out = Yw @ Y.conj().T
-        gD_in = -(V * (w * lam[act])) @ V.conj().T
-        P = Yw @ V.conj().T                                   # (n_out, n_in)
-        gLi = 2.0 * gD_in @ L_in
-        gLo = 2.0 * gD_out @ L_out
+        Vn = V * (-w * lam[act])
         g = np.zeros(self.n)
-        # L diagonals: d/ds of exp(s) at both positions
-        g[self.dg_p] = (gLi[self.dg_in, self.dg_in].real * L_in[self.dg_in, self.dg_in].real
-                        + gLo[self.dg_out, self.dg_out].real * L_out[self.dg_out, self.dg_out].real)
-        if self.full_p.size:
-            np.add.at(g, self.full_in_p, gLi[self.full_in, self.full_in].real * L_in[self.full_in, self.full_in].real)
-            np.add.at(g, self.full_out_p, gLo[self.full_out, self.full_out].real * L_out[self.full_out, self.full_out].real)
-        go = gLi[self.off_in_r, self.off_in_c] + gLo[self.off_out_r, self.off_out_c]
+        rs = lambda A, B: (A * B).sum(axis=1)       # row-wise sums of products (a is small)
+        if self.square:
+            C = np.concatenate([Vn, Yw], axis=1)                          # (n, 2a)
+            Et = L_in.T @ np.concatenate([V, Y], axis=1).conj()           # (n, 2a) = (dD L)^T factor
+            g[self.dg_p] = 2.0 * rs(C[self.dg_in], Et[self.dg_in]).real * L_in[self.dg_in, self.dg_in].real
+            if self.full_p.size:
+                np.add.at(g, self.full_in_p, 2.0 * rs(C[self.full_in], Et[self.full_in]).real
+                          * L_in[self.full_in, self.full_in].real)
+            go = 2.0 * rs(C[self.off_in_r], Et[self.off_in_c])
+        else:
+            Ei = L_in.T @ V.conj()
+            Eo = L_out.T @ Y.conj()
+            g[self.dg_p] = 2.0 * (rs(Vn[self.dg_in], Ei[self.dg_in]).real * L_in[self.dg_in, self.dg_in].real
+                                  + rs(Yw[self.dg_out], Eo[self.dg_out]).real * L_out[self.dg_out, self.dg_out].real)
+            if self.full_p.size:
+                np.add.at(g, self.full_in_p, 2.0 * rs(Vn[self.full_in], Ei[self.full_in]).real
+                          * L_in[self.full_in, self.full_in].real)
+                np.add.at(g, self.full_out_p, 2.0 * rs(Yw[self.full_out], Eo[self.full_out]).real
+                          * L_out[self.full_out, self.full_out].real)
+            go = 2.0 * (rs(Vn[self.off_in_r], Ei[self.off_in_c]) + rs(Yw[self.off_out_r], Eo[self.off_out_c]))
         g[self.off_p] = go.real
         g[self.off_p + 1] = go.imag
-        g[self.g_p] = -2.0 * P[self.g_out, self.g_in].imag
-        s1 = P[self.go_bo, self.go_ai]
-        s2 = P[self.go_ao, self.go_bi]
+        # P = Yw V^H (n_out x n_in) at the G positions
+        Vc = V.conj()
+        g[self.g_p] = -2.0 * rs(Yw[self.g_out], Vc[self.g_in]).imag
+        s1 = rs(Yw[self.go_bo], Vc[self.go_ai])
+        s2 = rs(Yw[self.go_ao], Vc[self.go_bi])
         g[self.go_p] = -2.0 * (s1 + s2).imag
         g[self.go_p + 1] = -2.0 * (s1 - s2).real
         return f, g
@@ -601,11 +630,12 @@ class _UpperSolver:
         np.fill_diagonal(B2, 0.0)
         tiny = 1e-300
         logd = np.zeros(ng)
+        B2T = np.ascontiguousarray(B2.T)
         for _ in range(sweeps):
             for i in range(ng):
                 d2 = np.exp(2 * logd)
-                num = d2 @ B2[:, i]                   # column i: (d_j / d_i)^2 B_ji^2
-                den = B2[i, :] @ (1.0 / d2)           # row i: (d_i / d_j)^2 B_ij^2
+                num = d2 @ B2T[i]                     # column i: (d_j / d_i)^2 B_ji^2
+                den = B2[i] @ (1.0 / d2)              # row i: (d_i / d_j)^2 B_ij^2
                 if num > tiny and den > tiny:
                     logd[i] = 0.25 * np.log(num / den)
             logd -= logd.mean()
@@ -617,7 +647,7 @@ class _UpperSolver:
                          np.zeros((self.S.n_in, self.S.n_out), complex))
 
     def solve(self, M: np.ndarray, warm: "_Warm | None", tol: float, max_eval: int,
-              cold: _Scalings | None = None):
+              cold: _Scalings | None = None, alternatives: bool = False, beat: float | None = None):
         """Minimise the pencil's largest eigenvalue for ``M``.
 
         From ``warm`` (the previous frequency's point, coordinates and BFGS inverse Hessian)
@@ -627,10 +657,15 @@ class _UpperSolver:
         the better one, but near lightly damped resonances, where the optimal ``D`` changes
         fast, a warm start carried over many frequencies was seen to stall 27 % above the cold
         result. Without ``warm``, the cold start gets ``max_eval``. ``cold``: the Osborne
-        balancing of ``M`` if already computed. Returns
+        balancing of ``M`` if already computed; ``beat``: a ``lambda`` the cold start must
+        beat (it is then abandoned by :func:`_abandon_rule` when clearly losing). Returns
         ``(lambda_max, scalings, v, warm)`` with ``v`` the top generalised eigenvector
-        (original coordinates, unit norm) and ``warm`` the state for the next frequency.
+        (original coordinates, unit norm) and ``warm`` the state for the next frequency; with
+        ``alternatives``, a list of such tuples, the best first and then the other run's result
+        (for when the best one's scalings fail the certificate check).
         """
+        out = lambda *runs: ([self._finish(M, *r[1:5]) for r in sorted(runs, key=lambda r: r[0])]
+                             if alternatives else self._finish(M, *min(runs, key=lambda r: r[0])[1:5]))
         cold = self.osborne(M) if cold is None else cold
         Mt_c = self.transformed(M, cold)
         x_c = self.pack_G(cold.Gt)
@@ -641,8 +676,8 @@ class _UpperSolver:
         if lam_i < lam_c:
             cold, Mt_c, x_c, lam_c = ident, M, self.pack_G(ident.Gt), lam_i
         if warm is None or self.n == 0:
-            r = self._run(M, cold, Mt_c, x_c, None, lam_c, tol, int(max_eval))
-            return self._finish(M, *r[1:5])
+            return out(self._run(M, cold, Mt_c, x_c, None, lam_c, tol, int(max_eval),
+                                 abandon=() if beat is None else _abandon_rule(beat)))
         Mt_w = self.transformed(M, warm.base)
         lam_w = self.lam_max(warm.x, Mt_w)[0]
         Hinv = warm.Hinv
@@ -650,16 +685,17 @@ class _UpperSolver:
             Hinv = Hinv * (lam_w / warm.lam_ref)      # the objective is scaled by 1 / lam_ref
         rw = self._run(M, warm.base, Mt_w, warm.x, Hinv, lam_w, tol, int(max_eval))
         if rw[0] <= 0.0:
-            return self._finish(M, *rw[1:5])
-        # a cold probe with a quarter of the budget; if it already beats the warm run, it goes on
-        rc = self._run(M, cold, Mt_c, x_c, None, lam_c, tol, max(int(max_eval) // 4, 1))
+            return out(rw)
+        # a cold probe with a quarter of the budget; if it already beats the warm run, it goes on.
+        # It is abandoned when clearly losing (:func:`_abandon_rule`).
+        rc = self._run(M, cold, Mt_c, x_c, None, lam_c, tol, max(int(max_eval) // 4, 1),
+                       abandon=_abandon_rule(rw[0]))
         if rc[0] < rw[0]:
             st = rc[4]
             lam_s = self.lam_max(st.x, rc[2])[0]
             rc2 = self._run(M, st.base, rc[2], st.x, st.Hinv, lam_s, tol, max(int(max_eval) // 2, 1))
             rc = rc2 if rc2[0] <= rc[0] else rc
-        best = rc if rc[0] < rw[0] else rw
-        return self._finish(M, *best[1:5])
+        return out(rw, rc)
 
     def resume(self, M: np.ndarray, state: "_Warm", tol: float, max_eval: int):
         """Continue the optimisation at the same frequency from the state ``solve`` returned
@@ -669,21 +705,26 @@ class _UpperSolver:
         r = self._run(M, state.base, Mt, state.x, state.Hinv, lam0, tol, max_eval)
         return self._finish(M, *r[1:5])
 
-    def _run(self, M, base, Mt, x0, Hinv, lam0, tol, budget):
+    def _run(self, M, base, Mt, x0, Hinv, lam0, tol, budget, abandon=()):
         """BFGS from one start, re-centring when the optimum lies far from the base. Returns
-        ``(lambda_best, base, Mt, x_best, warm, evaluations)``."""
+        ``(lambda_best, base, Mt, x_best, warm, evaluations)``. ``abandon``: pairs
+        ``(evaluations, lambda)``: the run stops once it has used that many evaluations with its
+        best ``lambda_max`` still above that value."""
         if self.n == 0 or lam0 <= 0.0 or budget <= 0:
             return lam0, base, Mt, x0, _Warm(base, x0, None, lam0), 0
         tau = float(np.clip(tol, 1e-5, 0.05))
         left = int(budget)
         best = lam0
         while True:
-            rec = {"lam": np.inf, "x": x0, "capped": 0, "nev": 0}
+            rec = {"lam": np.inf, "x": x0, "capped": 0, "nev": 0,
+                   "abandon": [(n - (budget - left), lam) for n, lam in abandon]}
             f = lambda x, Mt=Mt, lam0=lam0, rec=rec: self.fun_grad(x, Mt, lam0, tau, rec)
             Hinv = _bfgs(f, x0, Hinv, left, rec, tol)
             left -= rec["nev"]
             xb = rec["x"]
             best = min(best, rec["lam"])
+            if rec.get("abandoned"):
+                return best, base, Mt, xb, _Warm(base, xb, Hinv, lam0), budget - left
             drift = max(np.abs(xb[self.dg_p]).max(initial=0.0), np.abs(xb[self.full_p]).max(initial=0.0))
             if not (rec["capped"] or drift > 3.0):
                 return best, base, Mt, xb, _Warm(base, xb, Hinv, lam0), budget - left
@@ -705,6 +746,14 @@ class _UpperSolver:
         return lam, sc, v / np.linalg.norm(v), warm
 
 
+def _abandon_rule(lam_ref: float) -> tuple:
+    """When a cold probe stops, against the ``lambda`` (= beta^2) it has to beat: above 10x
+    after 10 evaluations, 3x after 20, 1.5x after 35. Measured on the VEGA loop at 60 s (104
+    frequencies): at the 6 where the cold probe beat the warm run, it stood at <= 3.1x after 10,
+    <= 1.5x after 20 and <= 1.16x after 30 evaluations; at the others, 1.2x to 40x after 20."""
+    return ((10, 10.0 * lam_ref), (20, 3.0 * lam_ref), (35, 1.5 * lam_ref))
+
+
 @dataclass
 class _Warm:
     """Optimiser state carried from one frequency to the next."""
@@ -719,7 +768,7 @@ def _bfgs(f, x, Hinv, max_eval: int, rec: dict, tol: float, c1: float = 1e-4, c2
     """BFGS with a weak Wolfe bisection line search (Lewis & Overton 2013: reliable on
     nonsmooth eigenvalue functions). Stops after ``max_eval`` evaluations or when the best
     exact ``lambda_max`` in ``rec`` improved by less than ``tol / 10`` (relative) over the last
-    10 iterations. Returns the inverse-Hessian approximation (its upper triangle is the
+    10 iterations, or as ``rec["abandon"]`` says (see :meth:`_UpperSolver._run`). Returns the inverse-Hessian approximation (its upper triangle is the
     reference: the updates are BLAS symmetric rank-1/rank-2 updates in place)."""
     from scipy.linalg.blas import dsymv, dsyr, dsyr2
     n = x.size
@@ -777,6 +826,9 @@ def _bfgs(f, x, Hinv, max_eval: int, rec: dict, tol: float, c1: float = 1e-4, c2
         x, fx, g = xn, fn, gn
         hist.append(rec["lam"])
         if len(hist) > 10 and hist[-11] - hist[-1] < 0.1 * tol * abs(hist[-1]):
+            break
+        if any(nev >= n and rec["lam"] > lam for n, lam in rec.get("abandon", ())):
+            rec["abandoned"] = True
             break
     return Hinv
 
@@ -1384,8 +1436,27 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 bar.update()
                 continue
             osb[k] = us.osborne(Mk)
-            lam, sc, v, warm = us.solve(Mk, warm, tol, int(max_eval), cold=osb[k])
-            upper[k], D_out[k], D_in[k], G[k], cert[k] = _certify(us, Mk, lam, sc, nM)
+            # the best run whose scalings pass the certificate check (a warm state carried along
+            # the grid can drift to cond(D) ~ 1e18, beyond what the check can certify: seen on the
+            # VEGA loop; the chain then goes on from the other run's state); if none passes, the
+            # smallest fallback bound
+            chosen = None
+            for i, (lam, sc, v, st) in enumerate(us.solve(Mk, warm, tol, int(max_eval), cold=osb[k],
+                                                          alternatives=True)):
+                c = _certify(us, Mk, lam, sc, nM)
+                if chosen is None or (c[4] == "DG" and chosen[0][4] != "DG") or (
+                        chosen[0][4] != "DG" and c[0] < chosen[0][0]):
+                    chosen = (c, v, st)
+                if c[4] == "DG":
+                    if i > 0:
+                        # the better run failed the check: the other one (the cold probe, perhaps
+                        # abandoned early) goes on with a full budget
+                        lam, sc, v, st = us.resume(Mk, st, tol, int(max_eval))
+                        c2 = _certify(us, Mk, lam, sc, nM)
+                        if c2[4] == "DG" and c2[0] < c[0]:
+                            chosen = (c2, v, st)
+                    break
+            (upper[k], D_out[k], D_in[k], G[k], cert[k]), v, warm = chosen
             vecs[k], states[k], frames[k] = v, warm, _Frame.of(us, Mk, osb[k], v)
             if lower:
                 fr = frames[k]
@@ -1397,7 +1468,6 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         # second pass where it matters: at the frequencies of the largest upper bounds the
         # upper-bound optimisation goes on (2 max_eval more, tol / 3) and the lower bound gets
         # random starts and the neighbours' worst cases
-        order = [k for k in np.argsort(-upper) if upper[k] > 0][: max(int(refine), 0)]
 
         def keep_upper(k, lam, sc, v, nM) -> bool:
             """Certify a refined upper bound at ``k`` and keep it if it is smaller."""
@@ -1408,19 +1478,19 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             vecs[k], frames[k] = v, _Frame.of(us, H[k], osb[k], v)
             return True
 
-        for k in order:
-            if states[k] is None:
-                continue
+        def refine_upper(k):
             nM = float(np.linalg.norm(H[k], 2))
             lam, sc, v, states[k] = us.resume(H[k], states[k], tol / 3, 2 * int(max_eval))
             keep_upper(k, lam, sc, v, nM)
             # and a cold start there: a warm state carried along the sweep can stall above the
             # cold optimum (VEGA loop at 60 s, its peak at 70 rad/s: 0.4775 warm, 0.4677 cold);
             # both bounds are certified, the smaller is kept
-            lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval), cold=osb[k])
+            lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval), cold=osb[k],
+                                      beat=upper[k] ** 2)
             if keep_upper(k, lam, sc, v, nM):
                 states[k] = st
-        if search == "peak":
+
+        def peak_searches():
             # local searches where they can raise the peak lower bound: in decreasing order of
             # the upper bound while it exceeds the largest lower bound so far by more than the
             # requested accuracy (upper[k] bounds whatever a search at k can find)
@@ -1440,9 +1510,30 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                         if st is not None:
                             cand.append(st)
                 keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k])))
+
+        if search == "peak":
+            peak_searches()
+            # the upper bound's peak: refine the frequency of the largest upper bound until that
+            # is one already refined, or it meets the peak lower bound to tol / 3 (refining
+            # elsewhere cannot change max(upper))
+            done: set = set()
+            for _ in range(max(int(refine), 0)):
+                k = int(np.argmax(upper))
+                if k in done or upper[k] <= 0 or upper[k] <= low.max() * (1 + tol / 3):
+                    break
+                done.add(k)
+                if states[k] is not None:
+                    refine_upper(k)
+            order = [k for k in np.argsort(-upper, kind="stable")[: max(int(refine), 0)]
+                     if upper[k] > low.max() * (1 + tol)]
+        else:
+            order = [k for k in np.argsort(-upper) if upper[k] > 0][: max(int(refine), 0)]
+            for k in order:
+                if states[k] is not None:
+                    refine_upper(k)
         if search != "off" and refine > 0:
             for k in order:
-                if low[k] >= upper[k] * (1 - 1e-6) or (search == "peak" and upper[k] <= low.max() * (1 + tol)):
+                if low[k] >= upper[k] * (1 - 1e-6) or states[k] is None:
                     continue
                 nM = float(np.linalg.norm(H[k], 2))
                 seeds = [best_c[j] for j in (k - 1, k + 1) if 0 <= j < nw and best_c[j] is not None]

@@ -300,11 +300,15 @@ def test_agrees_with_slicot_ab13md():
             assert res.lower[0] >= res.upper[0] * (1 - 1e-4)
 
 
-def test_gradient_of_the_dg_objective():
+@pytest.mark.parametrize("blk", [
+    [[-3, 0], [2, 0], [2, 3], [-1, 0], [1, 1]],     # every block kind, rectangular
+    [[-3, 0], [2, 0], [-1, 0], [2, 2]],             # square: the gradient's shared in/out path
+])
+def test_gradient_of_the_dg_objective(blk):
     # the analytic gradient of the soft maximum against central differences (h = 1e-6:
-    # truncation ~1e-12 relative, rounding ~1e-10), on a structure with every block kind
+    # truncation ~1e-12 relative, rounding ~1e-10)
     rng = np.random.default_rng(1)
-    S = BlockStructure.from_blk([[-3, 0], [2, 0], [2, 3], [-1, 0], [1, 1]])
+    S = BlockStructure.from_blk(blk)
     M = _cm(rng, S.n_out, S.n_in)
     us = _UpperSolver(S)
     x = 0.3 * rng.standard_normal(us.n)
