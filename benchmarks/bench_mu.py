@@ -9,7 +9,8 @@ Run as a script (the peer needs the ``bench`` extra: ``pip install -e ".[bench]"
    :func:`vegasim.robust.robust_stability_model`: 13 real repeated scalars and the 1 % complex
    regularisation on TVC, 36 channels, on :func:`vegasim.robust.mu_grid` (100 log-spaced points,
    omega = 0 and the lightly damped poles), in ``--rounds`` timing rounds (minimum reported; goal
-   10 s for 100 frequencies).
+   10 s for 100 frequencies), with ``mussv``'s default ``local_search='peak'`` (``--local-search``
+   for the others).
 2. **Peer**: at ``--peer-freqs`` frequencies (the peak of the upper bound, then spread over the
    grid), the same D-G upper bound as an LMI solved by cvxpy + Clarabel with bisection on beta
    (``--peer-rtol``, from ``[0, sigma_max(M)]``), timed against ``mussv`` at the same single
@@ -172,16 +173,16 @@ def lmi_upper(M: np.ndarray, blk, rtol: float, solver: str = "CLARABEL"):
 # ---------------------------------------------------------------------------------------------
 
 
-def sweep(P, blk, omega, rounds: int, label: str):
+def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak"):
     times = []
     res = None
     for _ in range(rounds):
         t0 = time.perf_counter()
-        res = mussv(P, blk, omega, progress=False)
+        res = mussv(P, blk, omega, progress=False, local_search=local_search)
         times.append(time.perf_counter() - t0)
     k = res.peak_index
     ku = int(np.argmax(res.upper))
-    print(f"\n== {label}: mussv at {len(omega)} frequencies ==")
+    print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}) ==")
     print(f"time {min(times):.2f} s (min of {rounds} rounds: " + ", ".join(f"{t:.2f}" for t in times)
           + f" s); {1e3 * min(times) / len(omega):.0f} ms per frequency")
     print(f"upper peak {res.upper[ku]:.5f} at {omega[ku]:.4g} rad/s; lower peak {res.lower[k]:.5f} "
@@ -246,6 +247,8 @@ def main(argv=None):
     ap.add_argument("--peer-freqs", type=int, default=3, help="frequencies for the peer on the main problem")
     ap.add_argument("--half-peer-freqs", type=int, default=5, help="frequencies for the peer on the half-size stand-in")
     ap.add_argument("--peer-rtol", type=float, default=1e-3)
+    ap.add_argument("--local-search", choices=["peak", "everywhere", "off"], default="peak",
+                    help="mussv's local_search mode for the sweeps (default: its default, 'peak')")
     args = ap.parse_args(argv)
     omega = np.logspace(-2, 2, 100)
     if args.npz:
@@ -264,7 +267,7 @@ def main(argv=None):
           f"({[b.rows for b in S.blocks if b.kind == 'real']}), complex blocks "
           f"{[b.rows for b in S.blocks if b.kind != 'real']}; {len(omega)} frequencies")
     H = P if isinstance(P, np.ndarray) else freq_resp_matrices(*ss_matrices(P), omega)
-    res = sweep(H, blk, omega, args.rounds, label)
+    res = sweep(H, blk, omega, args.rounds, label, args.local_search)
     if args.peer_freqs > 0:
         ku = int(np.argmax(res.upper))
         others = [int(k) for k in np.linspace(10, len(omega) - 10, max(args.peer_freqs - 1, 0))]
@@ -275,7 +278,7 @@ def main(argv=None):
         w2 = np.logspace(-2, 2, 100)
         print(f"\nhalf-size random stand-in: {S2.n_in} channels")
         H2 = freq_resp_matrices(*ss_matrices(P2), w2)
-        res2 = sweep(H2, blk2, w2, args.rounds, "half-size stand-in")
+        res2 = sweep(H2, blk2, w2, args.rounds, "half-size stand-in", args.local_search)
         idx = [int(np.argmax(res2.upper))] + [int(k) for k in np.linspace(5, len(w2) - 5, args.half_peer_freqs - 1)]
         peer_compare(H2, w2, blk2, idx, args.peer_rtol, "half-size stand-in", res2.upper)
 

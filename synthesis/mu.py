@@ -23,7 +23,9 @@ Upper bound (Fan, Tits & Doyle 1991; Young, Newlin & Doyle 1995)
     the variables ``D = T^H L L^H T`` (``L`` block lower-triangular with a log-diagonal, ``T``
     a fixed base) and ``G``; the best exact eigenvalue met is kept. The start is Osborne
     balancing (one factor per channel) or, along a frequency grid, the previous frequency's
-    point and BFGS matrix, with a cold probe against a stalled warm state. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
+    point and BFGS matrix, with a cold probe against a stalled warm state (abandoned early when
+    clearly losing); if the better run's scalings fail the certificate check, the other run's
+    are taken and the grid goes on from them. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
     optimal ``D`` of LFT-like problems is nearly singular, ``cond(D) ~ 1e6``, and the
     first-order BFGS was both simpler and faster to 0.5 %.) Every returned ``upper`` is
     certified: ``X`` is formed in the original coordinates and its smallest eigenvalue must
@@ -41,10 +43,14 @@ Lower bound
     there are real blocks). A local search then minimises ``t`` subject to
     ``v_i = delta_i (M v)_i`` (scalar blocks, ``|delta_i| <= t``, real where the block is real),
     ``||v_i|| <= t ||(M v)_i||`` (full blocks, ``Delta_i = v_i u_i^H / |u_i|^2``) and
-    ``||v|| = 1``, by IPOPT on a CasADi NLP built once per structure: at every frequency from the
-    largest eigenvalue of ``M Q`` and the previous frequency's worst case, and at the three
-    largest upper bounds also from the neighbours' worst cases and a few random members of
-    ``Q``. These searches run on the channel-balanced ``T M T^-1`` (``T`` from the Osborne
+    ``||v|| = 1``, by IPOPT on a CasADi NLP built once per structure, from the largest
+    eigenvalue of ``M Q``, the previous frequency's and the neighbours' worst cases, and at the
+    largest upper bounds also from a few random members of ``Q``. By default
+    (``local_search='peak'``) the searches run after the sweep and only where the upper bound
+    exceeds the largest lower bound found so far (in decreasing order of the upper bound): the
+    peak lower bound, the one robust stability needs, is what they can raise; elsewhere the
+    lower bound is the power iteration's (``'everywhere'`` searches at every frequency, several
+    times slower on the VEGA loop). These searches run on the channel-balanced ``T M T^-1`` (``T`` from the Osborne
     balancing, commuting with ``Delta``: the same ``Delta`` is singular for both). Every lower
     bound comes with its perturbation ``Delta`` (the block structure exactly) and a null vector
     ``x`` of ``I - M Delta``; it is kept only if
@@ -283,6 +289,16 @@ def verify_upper(M: np.ndarray, beta: float, D_out: np.ndarray, D_in: np.ndarray
     E = 4 * (max(n_in, n_out) + 2) * _EPS * (beta**2 * np.abs(D_in) + aM.T @ (np.abs(D_out) @ aM)
                                              + aGM + aGM.T)
     return _pd_scaled(X, E)
+
+
+def _norm(x: np.ndarray) -> float:
+    """2-norm of a vector, Frobenius norm of a matrix: numpy's ``linalg.norm(x)`` computation
+    (the same rounding) without its dispatch overhead, for the inner loops."""
+    x = x.ravel()
+    if np.iscomplexobj(x):
+        xr, xi = x.real, x.imag
+        return np.sqrt(xr.dot(xr) + xi.dot(xi))
+    return np.sqrt(x.dot(x))
 
 
 def _lower_inverse(L: np.ndarray, I: np.ndarray) -> np.ndarray:
@@ -571,9 +587,9 @@ class _UpperSolver:
         """``cond(L) > 1e5`` (``cond(D) > 1e10``, Frobenius estimate): the pencil would be
         evaluated with a relative error near ``eps cond(D)``, so such steps are refused (the
         certificate check would reject the result anyway)."""
-        c = np.linalg.norm(L_in) * np.linalg.norm(Li_in)
+        c = _norm(L_in) * _norm(Li_in)
         if not self.square:
-            c = max(c, np.linalg.norm(L_out) * np.linalg.norm(Li_out))
+            c = max(c, _norm(L_out) * _norm(Li_out))
         return c > self._COND_MAX * np.sqrt(L_in.shape[0])
 
     def lam_max(self, x: np.ndarray, Mt: np.ndarray) -> tuple[float, np.ndarray]:
@@ -814,7 +830,7 @@ def _bfgs(f, x, Hinv, max_eval: int, rec: dict, tol: float, c1: float = 1e-4, c2
         s = xn - x
         y = gn - g
         sy = s @ y
-        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
+        if sy > 1e-12 * _norm(s) * _norm(y):
             if fresh:
                 Hinv = np.asfortranarray(np.eye(n) * (sy / (y @ y)))
                 fresh = False
@@ -907,14 +923,14 @@ class _LowerSolver:
         """Mixed power iteration; returns the block values of ``Q`` at the end."""
         S = self.S
         tiny = 1e-300
-        b = b0 / max(np.linalg.norm(b0), tiny)
-        w = w0 / max(np.linalg.norm(w0), tiny)
+        b = b0 / max(_norm(b0), tiny)
+        w = w0 / max(_norm(w0), tiny)
         q = np.zeros(self.nb)
         phi = np.ones(self.nb, complex)
         a = M @ b
         for _ in range(iters):
             a = M @ b
-            na = np.linalg.norm(a)
+            na = _norm(a)
             if na < tiny:
                 break
             a /= na
@@ -931,7 +947,7 @@ class _LowerSolver:
             zfull = np.sqrt(w2 / np.maximum(a2, tiny))                            # full: |w_i|/|a_i| a_i
             z = np.where(self.full[self.bid_out], zfull[self.bid_out] * a, zc[self.bid_out] * wo)
             w = M.conj().T @ z
-            nw = np.linalg.norm(w)
+            nw = _norm(w)
             if nw < tiny:
                 break
             w /= nw
@@ -942,11 +958,11 @@ class _LowerSolver:
             bc = np.where(self.real, q, np.where(self.cplx, phi, 0.0))
             bfull = np.sqrt(a2 / np.maximum(w2, tiny))
             b_new = np.where(self.full[self.bid_in], bfull[self.bid_in] * w, bc[self.bid_in] * ai)
-            nb_ = np.linalg.norm(b_new)
+            nb_ = _norm(b_new)
             if nb_ < tiny:
                 break
             b_new /= nb_
-            done = np.linalg.norm(b_new - b) < 1e-12
+            done = _norm(b_new - b) < 1e-12
             b = b_new
             if done:
                 break
@@ -1342,11 +1358,16 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         at every frequency in the sweep where the gap is open (tighter off-peak lower bounds,
         several times slower on large structures). ``'off'`` (or ``False``): none.
     refine : int
-        After the sweep, the ``refine`` frequencies with the largest upper bounds get a second
+        After the sweep, up to ``refine`` frequencies of the largest upper bounds get a second
         pass: the upper-bound optimisation continues (``2 max_eval`` more evaluations at
         ``tol / 3``) and also restarts cold with the same budget (the smaller certified bound is
         kept), and where the gap is open the lower bound gets local searches from the
         neighbouring frequencies' worst cases and from ``random_starts`` random members of ``Q``.
+        With ``local_search='peak'`` the pass follows the peak: the frequency of the largest
+        upper bound is refined until that is one already refined or it meets the peak lower
+        bound to ``tol / 3``, and the random starts go where the upper bound exceeds the peak
+        lower bound by more than ``tol``; otherwise the ``refine`` largest upper bounds of the
+        sweep.
     random_starts : int
         Random starts of that second search, drawn from ``numpy.random.default_rng([seed, k])``
         at frequency index ``k`` (reproducible).
@@ -1509,7 +1530,8 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                         st = ls.from_Q(fr.M, [val / best_c[j].norm for val in best_c[j].values], "local")[1]
                         if st is not None:
                             cand.append(st)
-                keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k])))
+                keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k],
+                                                          enough=upper[k] / (1 + tol))))
 
         if search == "peak":
             peak_searches()
@@ -1674,9 +1696,12 @@ def _refine_lower(ls: _LowerSolver, M, nM, best, seeds, upper, n_random: int,
     return _local_from(ls, M, nM, cand, best, upper)
 
 
-def _local_from(ls, M, nM, cand, best, upper):
+def _local_from(ls, M, nM, cand, best, upper, enough: float | None = None):
+    """Local searches from ``cand`` in turn until a lower bound reaches ``enough`` (default: the
+    upper bound to 1e-6)."""
+    enough = upper * (1 - 1e-6) if enough is None else enough
     for c0 in cand:
-        if best is not None and 1.0 / best.norm >= upper * (1 - 1e-6):
+        if best is not None and 1.0 / best.norm >= enough:
             break
         r = ls.local(M, c0)
         if r is not None and ls.verify(M, r, nM) and (best is None or r.norm < best.norm):

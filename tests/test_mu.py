@@ -163,6 +163,36 @@ def test_rank_one_closed_form(blk):
     _check_lower_independently(M, S, res.lower[0], res.delta)
 
 
+@pytest.mark.parametrize("mode", ["peak", "everywhere", "off"])
+def test_local_search_modes_on_a_stack_with_known_mu(mode):
+    # a stack of rank-one matrices c_k a b^H with purely real blocks: mu = c_k mu(a b^H) (closed
+    # form above), peak at k = 3; the power iteration alone finds no destabilising real
+    # perturbation here, the local search does. Every mode brackets mu at every frequency
+    # (lower: to the verified residual, 1e-8; upper: exact for rank one, to 1e-4 at tol = 1e-5);
+    # 'everywhere' reaches it at every frequency, 'peak' at the peak (1e-8) and runs no search
+    # where the upper bound is below the peak lower bound
+    blk = [[-2, 0], [-1, 0], [-2, 0], [-1, 0]]
+    rng = np.random.default_rng(0)
+    S = BlockStructure.from_blk(blk)
+    a, b = _cm(rng, S.n_out), _cm(rng, S.n_in)
+    z = [np.vdot(b[bl.in_slice], a[bl.out_slice]) for bl in S.blocks]
+    mu1 = _rank_one_mu(z, [True] * len(blk))
+    c = np.array([0.2, 0.5, 0.8, 1.0, 0.7, 0.3])
+    stack = np.array([ck * np.outer(a, b.conj()) for ck in c])
+    res = mussv(stack, blk, tol=1e-5, local_search=mode)
+    mu = c * mu1
+    assert np.all(res.lower <= mu * (1 + 1e-8))
+    assert np.all(res.upper >= mu * (1 - 1e-12)) and np.all(res.upper <= mu * (1 + 1e-4))
+    for k in range(c.size):
+        if res.lower[k] > 0:
+            _check_lower_independently(stack[k], S, res.lower[k], res.deltas[k])
+    if mode == "everywhere":
+        np.testing.assert_allclose(res.lower, mu, rtol=1e-8)
+    elif mode == "peak":
+        assert res.peak_index == 3 and res.lower_peak == pytest.approx(mu1, rel=1e-8)
+        assert not np.any(np.delete(res.lower_method, 3) == "local")
+
+
 def test_diagonal_matrix():
     # det(I - diag(m) Delta) = prod(1 - m_i delta_i): a complex block is destabilised at
     # |delta| = 1/|m_i|, a real one only if m_i is real. mu = max(|2.5| (complex), |2| (real
@@ -401,3 +431,5 @@ def test_bad_matrices():
         mussv(np.ones((5, 3, 3)), [[3, 0]], omega=[1.0, 2.0])
     with pytest.raises(ValueError, match=r"M must be 2-D"):
         mussv(np.ones(3), [[3, 0]])
+    with pytest.raises(ValueError, match=r"local_search must be 'peak', 'everywhere', 'off' or a bool"):
+        mussv(np.ones((3, 3)), [[3, 0]], local_search="all")
