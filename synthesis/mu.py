@@ -1363,7 +1363,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         ``tol / 3``) and also restarts cold with the same budget (the smaller certified bound is
         kept), and where the gap is open the lower bound gets local searches from the
         neighbouring frequencies' worst cases and from ``random_starts`` random members of ``Q``.
-        With ``local_search='peak'`` the pass follows the peak: the frequency of the largest
+        With ``local_search='peak'`` (and ``lower``) the pass follows the peak: the frequency of the largest
         upper bound is refined until that is one already refined or it meets the peak lower
         bound to ``tol / 3``, and the random starts go where the upper bound exceeds the peak
         lower bound by more than ``tol``; otherwise the ``refine`` largest upper bounds of the
