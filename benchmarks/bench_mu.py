@@ -29,11 +29,14 @@ second-order modes at 0.8 to 35 rad/s, damping 0.01 to 0.5, each with unit stati
 sparse random ``B``, ``C`` (30 % filled) and ``D`` (5 %), seeded, scaled so that the peak of
 the upper bound is about 2 (its peer takes ~2 minutes per bisection step on this machine).
 ``--npz FILE`` reads any LFT: ``A, B, C, D, blk`` or ``M`` (``(n_omega, n, n)``), ``omega``, ``blk``.
+``--against REV`` times ``synthesis/mu.py`` of an earlier git revision in the same run, interleaved
+with the current one, on the main sweep (a speed-up measured on a shared machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 import warnings
 
@@ -173,18 +176,56 @@ def lmi_upper(M: np.ndarray, blk, rtol: float, solver: str = "CLARABEL"):
 # ---------------------------------------------------------------------------------------------
 
 
-def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak"):
+def reference_mussv(rev: str):
+    """``mussv`` of ``synthesis/mu.py`` at git revision ``rev`` of this repository (the code
+    before a change, as the in-run peer of a speed-up claim), imported from a temporary copy."""
+    import importlib.util
+    import pathlib
+    import subprocess
+    import tempfile
+    root = pathlib.Path(__file__).resolve().parents[1]
+    try:
+        src = subprocess.run(["git", "show", f"{rev}:synthesis/mu.py"], cwd=root, check=True,
+                             capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise SystemExit(f"--against {rev}: cannot read synthesis/mu.py at that revision ({exc})")
+    path = pathlib.Path(tempfile.mkdtemp()) / "mu_reference.py"
+    path.write_text(src.replace("from ._freq import", "from synthesis._freq import"))
+    spec = importlib.util.spec_from_file_location("mu_reference", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["mu_reference"] = mod            # (its dataclasses look their module up)
+    spec.loader.exec_module(mod)
+    return mod.mussv
+
+
+def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", against: str | None = None):
     times = []
+    ref_times = []
+    ref = reference_mussv(against) if against else None
+    if ref is not None:
+        ref(P[:2] if isinstance(P, np.ndarray) else P, blk, omega[:2], progress=False)   # its NLP build
     res = None
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        res = mussv(P, blk, omega, progress=False, local_search=local_search)
-        times.append(time.perf_counter() - t0)
+    for i in range(rounds):
+        # interleaved with the reference (alternating which goes first), if any
+        for which in (("new", "ref") if i % 2 == 0 else ("ref", "new")):
+            if which == "ref" and ref is None:
+                continue
+            t0 = time.perf_counter()
+            if which == "new":
+                res = mussv(P, blk, omega, progress=False, local_search=local_search)
+                times.append(time.perf_counter() - t0)
+            else:
+                res_ref = ref(P, blk, omega, progress=False)
+                ref_times.append(time.perf_counter() - t0)
     k = res.peak_index
     ku = int(np.argmax(res.upper))
     print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}) ==")
     print(f"time {min(times):.2f} s (min of {rounds} rounds: " + ", ".join(f"{t:.2f}" for t in times)
           + f" s); {1e3 * min(times) / len(omega):.0f} ms per frequency")
+    if ref is not None:
+        print(f"mussv at {against} (interleaved, its own defaults): {min(ref_times):.2f} s (min of {rounds}: "
+              + ", ".join(f"{t:.2f}" for t in ref_times) + f" s): this one is {min(ref_times) / min(times):.2f}x "
+              f"faster; its peaks upper {res_ref.upper.max():.5f}, lower {res_ref.lower.max():.5f}")
     print(f"upper peak {res.upper[ku]:.5f} at {omega[ku]:.4g} rad/s; lower peak {res.lower[k]:.5f} "
           f"at {omega[k]:.4g} rad/s (gap {100 * (1 - res.lower[k] / res.upper[k]):.1f} % there)")
     gap = 1 - res.lower / np.where(res.upper > 0, res.upper, 1)
@@ -247,6 +288,8 @@ def main(argv=None):
     ap.add_argument("--peer-freqs", type=int, default=3, help="frequencies for the peer on the main problem")
     ap.add_argument("--half-peer-freqs", type=int, default=5, help="frequencies for the peer on the half-size stand-in")
     ap.add_argument("--peer-rtol", type=float, default=1e-3)
+    ap.add_argument("--against", metavar="REV", help="also time synthesis/mu.py of git revision REV, "
+                    "interleaved, on the main problem's sweep (the code before a change)")
     ap.add_argument("--local-search", choices=["peak", "everywhere", "off"], default="peak",
                     help="mussv's local_search mode for the sweeps (default: its default, 'peak')")
     args = ap.parse_args(argv)
@@ -267,7 +310,7 @@ def main(argv=None):
           f"({[b.rows for b in S.blocks if b.kind == 'real']}), complex blocks "
           f"{[b.rows for b in S.blocks if b.kind != 'real']}; {len(omega)} frequencies")
     H = P if isinstance(P, np.ndarray) else freq_resp_matrices(*ss_matrices(P), omega)
-    res = sweep(H, blk, omega, args.rounds, label, args.local_search)
+    res = sweep(H, blk, omega, args.rounds, label, args.local_search, args.against)
     if args.peer_freqs > 0:
         ku = int(np.argmax(res.upper))
         others = [int(k) for k in np.linspace(10, len(omega) - 10, max(args.peer_freqs - 1, 0))]
