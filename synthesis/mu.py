@@ -23,7 +23,9 @@ Upper bound (Fan, Tits & Doyle 1991; Young, Newlin & Doyle 1995)
     the variables ``D = T^H L L^H T`` (``L`` block lower-triangular with a log-diagonal, ``T``
     a fixed base) and ``G``; the best exact eigenvalue met is kept. The start is Osborne
     balancing (one factor per channel) or, along a frequency grid, the previous frequency's
-    point and BFGS matrix, with a cold probe against a stalled warm state. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
+    point and BFGS matrix, with a cold probe against a stalled warm state (abandoned early when
+    clearly losing); if the better run's scalings fail the certificate check, the other run's
+    are taken and the grid goes on from them. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
     optimal ``D`` of LFT-like problems is nearly singular, ``cond(D) ~ 1e6``, and the
     first-order BFGS was both simpler and faster to 0.5 %.) Every returned ``upper`` is
     certified: ``X`` is formed in the original coordinates and its smallest eigenvalue must
@@ -41,10 +43,14 @@ Lower bound
     there are real blocks). A local search then minimises ``t`` subject to
     ``v_i = delta_i (M v)_i`` (scalar blocks, ``|delta_i| <= t``, real where the block is real),
     ``||v_i|| <= t ||(M v)_i||`` (full blocks, ``Delta_i = v_i u_i^H / |u_i|^2``) and
-    ``||v|| = 1``, by IPOPT on a CasADi NLP built once per structure: at every frequency from the
-    largest eigenvalue of ``M Q`` and the previous frequency's worst case, and at the three
-    largest upper bounds also from the neighbours' worst cases and a few random members of
-    ``Q``. These searches run on the channel-balanced ``T M T^-1`` (``T`` from the Osborne
+    ``||v|| = 1``, by IPOPT on a CasADi NLP built once per structure, from the largest
+    eigenvalue of ``M Q``, the previous frequency's and the neighbours' worst cases, and at the
+    largest upper bounds also from a few random members of ``Q``. By default
+    (``local_search='peak'``) the searches run after the sweep and only where the upper bound
+    exceeds the largest lower bound found so far (in decreasing order of the upper bound): the
+    peak lower bound, the one robust stability needs, is what they can raise; elsewhere the
+    lower bound is the power iteration's (``'everywhere'`` searches at every frequency, several
+    times slower on the VEGA loop). These searches run on the channel-balanced ``T M T^-1`` (``T`` from the Osborne
     balancing, commuting with ``Delta``: the same ``Delta`` is singular for both). Every lower
     bound comes with its perturbation ``Delta`` (the block structure exactly) and a null vector
     ``x`` of ``I - M Delta``; it is kept only if
@@ -62,6 +68,7 @@ from typing import Sequence
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg.lapack import zheevd as _zheevd, ztrtrs as _ztrtrs
 
 __all__ = ["MuBlock", "BlockStructure", "MuResult", "mussv", "verify_upper", "verify_lower"]
 
@@ -284,6 +291,27 @@ def verify_upper(M: np.ndarray, beta: float, D_out: np.ndarray, D_in: np.ndarray
     return _pd_scaled(X, E)
 
 
+def _norm(x: np.ndarray) -> float:
+    """2-norm of a vector, Frobenius norm of a matrix: numpy's ``linalg.norm(x)`` computation
+    (the same rounding) without its dispatch overhead, for the inner loops."""
+    x = x.ravel()
+    if np.iscomplexobj(x):
+        xr, xi = x.real, x.imag
+        return np.sqrt(xr.dot(xr) + xi.dot(xi))
+    return np.sqrt(x.dot(x))
+
+
+def _lower_inverse(L: np.ndarray, I: np.ndarray) -> np.ndarray:
+    """``L^-1`` for a C-ordered complex lower-triangular ``L``: the LAPACK call scipy's
+    ``solve_triangular(L, I, lower=True)`` makes (``trtrs`` on the transposed system, the same
+    rounding), without its wrapper's overhead (a third of the pencil's cost at n = 36). A
+    singular ``L`` gives non-finite entries."""
+    x, info = _ztrtrs(L.T, I, lower=0, trans=1)
+    if info != 0:
+        x = np.full(L.shape, np.nan, complex)
+    return x
+
+
 def _pd_scaled(X: np.ndarray, E: np.ndarray) -> bool:
     """Is the Hermitian ``X`` positive definite, whatever a Hermitian perturbation bounded
     entrywise by ``E``? Checked on the diagonally scaled ``S X S``."""
@@ -471,8 +499,8 @@ class _UpperSolver:
     def pencil(self, x: np.ndarray, Mt: np.ndarray):
         """Normalised Hermitian matrix ``L_in^-1 H L_in^-H`` of the pencil and the factors."""
         L_in, L_out, Gt = self.unpack(x)
-        Li_in = sla.solve_triangular(L_in, self.I_in, lower=True, check_finite=False)
-        Li_out = Li_in if self.square else sla.solve_triangular(L_out, self.I_out, lower=True, check_finite=False)
+        Li_in = _lower_inverse(L_in, self.I_in)
+        Li_out = Li_in if self.square else _lower_inverse(L_out, self.I_out)
         N = L_out.conj().T @ Mt @ Li_in.conj().T
         Gh = Li_in @ Gt @ Li_out.conj().T
         GN = Gh @ N
@@ -494,13 +522,15 @@ class _UpperSolver:
         """Soft maximum ``tau log sum exp(lambda_k / (lam_ref tau))`` and its gradient; records
         the best exact ``lambda_max`` seen in ``rec``. A non-finite trial point (overflow of
         the exponential parametrisation) gives ``+inf``, which the line search rejects."""
-        H, L_in, L_out, Li_in, Li_out, N, Gh = self.pencil(x, Mt)
+        H, L_in, L_out, Li_in, Li_out = self.pencil(x, Mt)[:5]
         if not np.all(np.isfinite(H)):
             return np.inf, np.zeros(self.n)
         if self._ill_conditioned(L_in, Li_in, L_out, Li_out):
             rec["capped"] = rec.get("capped", 0) + 1
             return np.inf, np.zeros(self.n)
-        lam, U = np.linalg.eigh(H)
+        lam, U, info = _zheevd(H, compute_v=1, lower=1)
+        if info != 0:
+            return np.inf, np.zeros(self.n)
         lmax = lam[-1]
         if lmax < rec["lam"]:
             rec["lam"], rec["x"] = lmax, x.copy()
@@ -511,27 +541,42 @@ class _UpperSolver:
         w = e / s
         act = w > 1e-14
         w = w[act] / lam_ref
+        # the gradient is low-rank (a = number of active eigenvalues, often 1-3):
+        # dD_out = Y diag(w) Y^H, dD_in = -V diag(w lam) V^H, dG = j-part of Y diag(w) V^H, and
+        # d/dL of trace(dD L L^H) = 2 dD L; only the entries of (dD L) at the parameters' positions
+        # are formed, as row-times-column sums of the thin factors
         V = Li_in.conj().T @ U[:, act]
         Y = Mt @ V
         Yw = Y * w
-        gD_out = Yw @ Y.conj().T
-        gD_in = -(V * (w * lam[act])) @ V.conj().T
-        P = Yw @ V.conj().T                                   # (n_out, n_in)
-        gLi = 2.0 * gD_in @ L_in
-        gLo = 2.0 * gD_out @ L_out
+        Vn = V * (-w * lam[act])
         g = np.zeros(self.n)
-        # L diagonals: d/ds of exp(s) at both positions
-        g[self.dg_p] = (gLi[self.dg_in, self.dg_in].real * L_in[self.dg_in, self.dg_in].real
-                        + gLo[self.dg_out, self.dg_out].real * L_out[self.dg_out, self.dg_out].real)
-        if self.full_p.size:
-            np.add.at(g, self.full_in_p, gLi[self.full_in, self.full_in].real * L_in[self.full_in, self.full_in].real)
-            np.add.at(g, self.full_out_p, gLo[self.full_out, self.full_out].real * L_out[self.full_out, self.full_out].real)
-        go = gLi[self.off_in_r, self.off_in_c] + gLo[self.off_out_r, self.off_out_c]
+        rs = lambda A, B: (A * B).sum(axis=1)       # row-wise sums of products (a is small)
+        if self.square:
+            C = np.concatenate([Vn, Yw], axis=1)                          # (n, 2a)
+            Et = L_in.T @ np.concatenate([V, Y], axis=1).conj()           # (n, 2a) = (dD L)^T factor
+            g[self.dg_p] = 2.0 * rs(C[self.dg_in], Et[self.dg_in]).real * L_in[self.dg_in, self.dg_in].real
+            if self.full_p.size:
+                np.add.at(g, self.full_in_p, 2.0 * rs(C[self.full_in], Et[self.full_in]).real
+                          * L_in[self.full_in, self.full_in].real)
+            go = 2.0 * rs(C[self.off_in_r], Et[self.off_in_c])
+        else:
+            Ei = L_in.T @ V.conj()
+            Eo = L_out.T @ Y.conj()
+            g[self.dg_p] = 2.0 * (rs(Vn[self.dg_in], Ei[self.dg_in]).real * L_in[self.dg_in, self.dg_in].real
+                                  + rs(Yw[self.dg_out], Eo[self.dg_out]).real * L_out[self.dg_out, self.dg_out].real)
+            if self.full_p.size:
+                np.add.at(g, self.full_in_p, 2.0 * rs(Vn[self.full_in], Ei[self.full_in]).real
+                          * L_in[self.full_in, self.full_in].real)
+                np.add.at(g, self.full_out_p, 2.0 * rs(Yw[self.full_out], Eo[self.full_out]).real
+                          * L_out[self.full_out, self.full_out].real)
+            go = 2.0 * (rs(Vn[self.off_in_r], Ei[self.off_in_c]) + rs(Yw[self.off_out_r], Eo[self.off_out_c]))
         g[self.off_p] = go.real
         g[self.off_p + 1] = go.imag
-        g[self.g_p] = -2.0 * P[self.g_out, self.g_in].imag
-        s1 = P[self.go_bo, self.go_ai]
-        s2 = P[self.go_ao, self.go_bi]
+        # P = Yw V^H (n_out x n_in) at the G positions
+        Vc = V.conj()
+        g[self.g_p] = -2.0 * rs(Yw[self.g_out], Vc[self.g_in]).imag
+        s1 = rs(Yw[self.go_bo], Vc[self.go_ai])
+        s2 = rs(Yw[self.go_ao], Vc[self.go_bi])
         g[self.go_p] = -2.0 * (s1 + s2).imag
         g[self.go_p + 1] = -2.0 * (s1 - s2).real
         return f, g
@@ -542,9 +587,9 @@ class _UpperSolver:
         """``cond(L) > 1e5`` (``cond(D) > 1e10``, Frobenius estimate): the pencil would be
         evaluated with a relative error near ``eps cond(D)``, so such steps are refused (the
         certificate check would reject the result anyway)."""
-        c = np.linalg.norm(L_in) * np.linalg.norm(Li_in)
+        c = _norm(L_in) * _norm(Li_in)
         if not self.square:
-            c = max(c, np.linalg.norm(L_out) * np.linalg.norm(Li_out))
+            c = max(c, _norm(L_out) * _norm(Li_out))
         return c > self._COND_MAX * np.sqrt(L_in.shape[0])
 
     def lam_max(self, x: np.ndarray, Mt: np.ndarray) -> tuple[float, np.ndarray]:
@@ -601,11 +646,12 @@ class _UpperSolver:
         np.fill_diagonal(B2, 0.0)
         tiny = 1e-300
         logd = np.zeros(ng)
+        B2T = np.ascontiguousarray(B2.T)
         for _ in range(sweeps):
             for i in range(ng):
                 d2 = np.exp(2 * logd)
-                num = d2 @ B2[:, i]                   # column i: (d_j / d_i)^2 B_ji^2
-                den = B2[i, :] @ (1.0 / d2)           # row i: (d_i / d_j)^2 B_ij^2
+                num = d2 @ B2T[i]                     # column i: (d_j / d_i)^2 B_ji^2
+                den = B2[i] @ (1.0 / d2)              # row i: (d_i / d_j)^2 B_ij^2
                 if num > tiny and den > tiny:
                     logd[i] = 0.25 * np.log(num / den)
             logd -= logd.mean()
@@ -616,7 +662,8 @@ class _UpperSolver:
         return _Scalings(np.diag(t_in * c).astype(complex), np.diag(t_out * c).astype(complex),
                          np.zeros((self.S.n_in, self.S.n_out), complex))
 
-    def solve(self, M: np.ndarray, warm: "_Warm | None", tol: float, max_eval: int):
+    def solve(self, M: np.ndarray, warm: "_Warm | None", tol: float, max_eval: int,
+              cold: _Scalings | None = None, alternatives: bool = False, beat: float | None = None):
         """Minimise the pencil's largest eigenvalue for ``M``.
 
         From ``warm`` (the previous frequency's point, coordinates and BFGS inverse Hessian)
@@ -625,11 +672,17 @@ class _UpperSolver:
         already lower; the better result is kept. Along a grid the warm start is usually much
         the better one, but near lightly damped resonances, where the optimal ``D`` changes
         fast, a warm start carried over many frequencies was seen to stall 27 % above the cold
-        result. Without ``warm``, the cold start gets ``max_eval``. Returns
+        result. Without ``warm``, the cold start gets ``max_eval``. ``cold``: the Osborne
+        balancing of ``M`` if already computed; ``beat``: a ``lambda`` the cold start must
+        beat (it is then abandoned by :func:`_abandon_rule` when clearly losing). Returns
         ``(lambda_max, scalings, v, warm)`` with ``v`` the top generalised eigenvector
-        (original coordinates, unit norm) and ``warm`` the state for the next frequency.
+        (original coordinates, unit norm) and ``warm`` the state for the next frequency; with
+        ``alternatives``, a list of such tuples, the best first and then the other run's result
+        (for when the best one's scalings fail the certificate check).
         """
-        cold = self.osborne(M)
+        out = lambda *runs: ([self._finish(M, *r[1:5]) for r in sorted(runs, key=lambda r: r[0])]
+                             if alternatives else self._finish(M, *min(runs, key=lambda r: r[0])[1:5]))
+        cold = self.osborne(M) if cold is None else cold
         Mt_c = self.transformed(M, cold)
         x_c = self.pack_G(cold.Gt)
         lam_c = self.lam_max(x_c, Mt_c)[0]
@@ -639,8 +692,8 @@ class _UpperSolver:
         if lam_i < lam_c:
             cold, Mt_c, x_c, lam_c = ident, M, self.pack_G(ident.Gt), lam_i
         if warm is None or self.n == 0:
-            r = self._run(M, cold, Mt_c, x_c, None, lam_c, tol, int(max_eval))
-            return self._finish(M, *r[1:5])
+            return out(self._run(M, cold, Mt_c, x_c, None, lam_c, tol, int(max_eval),
+                                 abandon=() if beat is None else _abandon_rule(beat)))
         Mt_w = self.transformed(M, warm.base)
         lam_w = self.lam_max(warm.x, Mt_w)[0]
         Hinv = warm.Hinv
@@ -648,16 +701,17 @@ class _UpperSolver:
             Hinv = Hinv * (lam_w / warm.lam_ref)      # the objective is scaled by 1 / lam_ref
         rw = self._run(M, warm.base, Mt_w, warm.x, Hinv, lam_w, tol, int(max_eval))
         if rw[0] <= 0.0:
-            return self._finish(M, *rw[1:5])
-        # a cold probe with a quarter of the budget; if it already beats the warm run, it goes on
-        rc = self._run(M, cold, Mt_c, x_c, None, lam_c, tol, max(int(max_eval) // 4, 1))
+            return out(rw)
+        # a cold probe with a quarter of the budget; if it already beats the warm run, it goes on.
+        # It is abandoned when clearly losing (:func:`_abandon_rule`).
+        rc = self._run(M, cold, Mt_c, x_c, None, lam_c, tol, max(int(max_eval) // 4, 1),
+                       abandon=_abandon_rule(rw[0]))
         if rc[0] < rw[0]:
             st = rc[4]
             lam_s = self.lam_max(st.x, rc[2])[0]
             rc2 = self._run(M, st.base, rc[2], st.x, st.Hinv, lam_s, tol, max(int(max_eval) // 2, 1))
             rc = rc2 if rc2[0] <= rc[0] else rc
-        best = rc if rc[0] < rw[0] else rw
-        return self._finish(M, *best[1:5])
+        return out(rw, rc)
 
     def resume(self, M: np.ndarray, state: "_Warm", tol: float, max_eval: int):
         """Continue the optimisation at the same frequency from the state ``solve`` returned
@@ -667,21 +721,26 @@ class _UpperSolver:
         r = self._run(M, state.base, Mt, state.x, state.Hinv, lam0, tol, max_eval)
         return self._finish(M, *r[1:5])
 
-    def _run(self, M, base, Mt, x0, Hinv, lam0, tol, budget):
+    def _run(self, M, base, Mt, x0, Hinv, lam0, tol, budget, abandon=()):
         """BFGS from one start, re-centring when the optimum lies far from the base. Returns
-        ``(lambda_best, base, Mt, x_best, warm, evaluations)``."""
+        ``(lambda_best, base, Mt, x_best, warm, evaluations)``. ``abandon``: pairs
+        ``(evaluations, lambda)``: the run stops once it has used that many evaluations with its
+        best ``lambda_max`` still above that value."""
         if self.n == 0 or lam0 <= 0.0 or budget <= 0:
             return lam0, base, Mt, x0, _Warm(base, x0, None, lam0), 0
         tau = float(np.clip(tol, 1e-5, 0.05))
         left = int(budget)
         best = lam0
         while True:
-            rec = {"lam": np.inf, "x": x0, "capped": 0, "nev": 0}
+            rec = {"lam": np.inf, "x": x0, "capped": 0, "nev": 0,
+                   "abandon": [(n - (budget - left), lam) for n, lam in abandon]}
             f = lambda x, Mt=Mt, lam0=lam0, rec=rec: self.fun_grad(x, Mt, lam0, tau, rec)
             Hinv = _bfgs(f, x0, Hinv, left, rec, tol)
             left -= rec["nev"]
             xb = rec["x"]
             best = min(best, rec["lam"])
+            if rec.get("abandoned"):
+                return best, base, Mt, xb, _Warm(base, xb, Hinv, lam0), budget - left
             drift = max(np.abs(xb[self.dg_p]).max(initial=0.0), np.abs(xb[self.full_p]).max(initial=0.0))
             if not (rec["capped"] or drift > 3.0):
                 return best, base, Mt, xb, _Warm(base, xb, Hinv, lam0), budget - left
@@ -703,6 +762,14 @@ class _UpperSolver:
         return lam, sc, v / np.linalg.norm(v), warm
 
 
+def _abandon_rule(lam_ref: float) -> tuple:
+    """When a cold probe stops, against the ``lambda`` (= beta^2) it has to beat: above 10x
+    after 10 evaluations, 3x after 20, 1.5x after 35. Measured on the VEGA loop at 60 s (104
+    frequencies): at the 6 where the cold probe beat the warm run, it stood at <= 3.1x after 10,
+    <= 1.5x after 20 and <= 1.16x after 30 evaluations; at the others, 1.2x to 40x after 20."""
+    return ((10, 10.0 * lam_ref), (20, 3.0 * lam_ref), (35, 1.5 * lam_ref))
+
+
 @dataclass
 class _Warm:
     """Optimiser state carried from one frequency to the next."""
@@ -717,7 +784,7 @@ def _bfgs(f, x, Hinv, max_eval: int, rec: dict, tol: float, c1: float = 1e-4, c2
     """BFGS with a weak Wolfe bisection line search (Lewis & Overton 2013: reliable on
     nonsmooth eigenvalue functions). Stops after ``max_eval`` evaluations or when the best
     exact ``lambda_max`` in ``rec`` improved by less than ``tol / 10`` (relative) over the last
-    10 iterations. Returns the inverse-Hessian approximation (its upper triangle is the
+    10 iterations, or as ``rec["abandon"]`` says (see :meth:`_UpperSolver._run`). Returns the inverse-Hessian approximation (its upper triangle is the
     reference: the updates are BLAS symmetric rank-1/rank-2 updates in place)."""
     from scipy.linalg.blas import dsymv, dsyr, dsyr2
     n = x.size
@@ -763,7 +830,7 @@ def _bfgs(f, x, Hinv, max_eval: int, rec: dict, tol: float, c1: float = 1e-4, c2
         s = xn - x
         y = gn - g
         sy = s @ y
-        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
+        if sy > 1e-12 * _norm(s) * _norm(y):
             if fresh:
                 Hinv = np.asfortranarray(np.eye(n) * (sy / (y @ y)))
                 fresh = False
@@ -775,6 +842,9 @@ def _bfgs(f, x, Hinv, max_eval: int, rec: dict, tol: float, c1: float = 1e-4, c2
         x, fx, g = xn, fn, gn
         hist.append(rec["lam"])
         if len(hist) > 10 and hist[-11] - hist[-1] < 0.1 * tol * abs(hist[-1]):
+            break
+        if any(nev >= n and rec["lam"] > lam for n, lam in rec.get("abandon", ())):
+            rec["abandoned"] = True
             break
     return Hinv
 
@@ -853,14 +923,14 @@ class _LowerSolver:
         """Mixed power iteration; returns the block values of ``Q`` at the end."""
         S = self.S
         tiny = 1e-300
-        b = b0 / max(np.linalg.norm(b0), tiny)
-        w = w0 / max(np.linalg.norm(w0), tiny)
+        b = b0 / max(_norm(b0), tiny)
+        w = w0 / max(_norm(w0), tiny)
         q = np.zeros(self.nb)
         phi = np.ones(self.nb, complex)
         a = M @ b
         for _ in range(iters):
             a = M @ b
-            na = np.linalg.norm(a)
+            na = _norm(a)
             if na < tiny:
                 break
             a /= na
@@ -877,7 +947,7 @@ class _LowerSolver:
             zfull = np.sqrt(w2 / np.maximum(a2, tiny))                            # full: |w_i|/|a_i| a_i
             z = np.where(self.full[self.bid_out], zfull[self.bid_out] * a, zc[self.bid_out] * wo)
             w = M.conj().T @ z
-            nw = np.linalg.norm(w)
+            nw = _norm(w)
             if nw < tiny:
                 break
             w /= nw
@@ -888,11 +958,11 @@ class _LowerSolver:
             bc = np.where(self.real, q, np.where(self.cplx, phi, 0.0))
             bfull = np.sqrt(a2 / np.maximum(w2, tiny))
             b_new = np.where(self.full[self.bid_in], bfull[self.bid_in] * w, bc[self.bid_in] * ai)
-            nb_ = np.linalg.norm(b_new)
+            nb_ = _norm(b_new)
             if nb_ < tiny:
                 break
             b_new /= nb_
-            done = np.linalg.norm(b_new - b) < 1e-12
+            done = _norm(b_new - b) < 1e-12
             b = b_new
             if done:
                 break
@@ -1257,7 +1327,7 @@ def _certify(us: _UpperSolver, M: np.ndarray, lam: float, sc: _Scalings, nM: flo
 
 
 def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eval: int = 200,
-          lower: bool = True, local_search: bool = True, refine: int = 3, random_starts: int = 3,
+          lower: bool = True, local_search: bool | str = "peak", refine: int = 3, random_starts: int = 3,
           seed: int = 0, progress: bool | None = None) -> MuResult:
     """Structured singular value bounds with repeated real scalars (MATLAB ``mussv``).
 
@@ -1279,14 +1349,25 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         Evaluations of the D-G objective per frequency (each one Hermitian eigenproblem).
     lower : bool
         Compute lower bounds (power iteration and real eigenvalues).
-    local_search : bool
-        Refine the lower bound by IPOPT (CasADi) where it is below the upper bound.
+    local_search : {'peak', 'everywhere', 'off'} or bool
+        Where the lower bound is refined by IPOPT (CasADi) local searches. ``'peak'`` (default):
+        after the sweep, at the frequencies in decreasing order of the upper bound, as long as
+        the upper bound exceeds the largest lower bound found so far (only there can a search
+        raise the peak lower bound, the number robust stability reads); elsewhere the lower
+        bound is the power iteration's or a real eigenvalue's. ``'everywhere'`` (or ``True``):
+        at every frequency in the sweep where the gap is open (tighter off-peak lower bounds,
+        several times slower on large structures). ``'off'`` (or ``False``): none.
     refine : int
-        After the sweep, the ``refine`` frequencies with the largest upper bounds get a second
+        After the sweep, up to ``refine`` frequencies of the largest upper bounds get a second
         pass: the upper-bound optimisation continues (``2 max_eval`` more evaluations at
         ``tol / 3``) and also restarts cold with the same budget (the smaller certified bound is
         kept), and where the gap is open the lower bound gets local searches from the
         neighbouring frequencies' worst cases and from ``random_starts`` random members of ``Q``.
+        With ``local_search='peak'`` (and ``lower``) the pass follows the peak: the frequency of the largest
+        upper bound is refined until that is one already refined or it meets the peak lower
+        bound to ``tol / 3``, and the random starts go where the upper bound exceeds the peak
+        lower bound by more than ``tol``; otherwise the ``refine`` largest upper bounds of the
+        sweep.
     random_starts : int
         Random starts of that second search, drawn from ``numpy.random.default_rng([seed, k])``
         at frequency index ``k`` (reproducible).
@@ -1330,6 +1411,10 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         raise ValueError(f"mussv: tol must be in (0, 1), got {tol}")
     if int(max_eval) < 1:
         raise ValueError(f"mussv: max_eval must be >= 1, got {max_eval}")
+    modes = {True: "everywhere", False: "off", "peak": "peak", "everywhere": "everywhere", "off": "off"}
+    if not isinstance(local_search, (bool, str)) or local_search not in modes:
+        raise ValueError(f"mussv: local_search must be 'peak', 'everywhere', 'off' or a bool, got {local_search!r}")
+    search = modes[local_search] if lower else "off"
     nw = H.shape[0]
     us = _UpperSolver(S)
     ls = _LowerSolver(S)
@@ -1352,6 +1437,8 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     states: list = [None] * nw
     frames: list = [None] * nw
     best_c: list = [None] * nw
+    osb: list = [None] * nw
+    starts: list = [[] for _ in range(nw)]
 
     def keep(k, c):
         if c is not None and (best_c[k] is None or c.norm < best_c[k].norm):
@@ -1369,18 +1456,39 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 D_out[k], D_in[k] = np.eye(S.n_out), np.eye(S.n_in)
                 bar.update()
                 continue
-            lam, sc, v, warm = us.solve(Mk, warm, tol, int(max_eval))
-            upper[k], D_out[k], D_in[k], G[k], cert[k] = _certify(us, Mk, lam, sc, nM)
-            vecs[k], states[k], frames[k] = v, warm, _Frame.of(us, Mk, us.osborne(Mk), v)
+            osb[k] = us.osborne(Mk)
+            # the best run whose scalings pass the certificate check (a warm state carried along
+            # the grid can drift to cond(D) ~ 1e18, beyond what the check can certify: seen on the
+            # VEGA loop; the chain then goes on from the other run's state); if none passes, the
+            # smallest fallback bound
+            chosen = None
+            for i, (lam, sc, v, st) in enumerate(us.solve(Mk, warm, tol, int(max_eval), cold=osb[k],
+                                                          alternatives=True)):
+                c = _certify(us, Mk, lam, sc, nM)
+                if chosen is None or (c[4] == "DG" and chosen[0][4] != "DG") or (
+                        chosen[0][4] != "DG" and c[0] < chosen[0][0]):
+                    chosen = (c, v, st)
+                if c[4] == "DG":
+                    if i > 0:
+                        # the better run failed the check: the other one (the cold probe, perhaps
+                        # abandoned early) goes on with a full budget
+                        lam, sc, v, st = us.resume(Mk, st, tol, int(max_eval))
+                        c2 = _certify(us, Mk, lam, sc, nM)
+                        if c2[4] == "DG" and c2[0] < c[0]:
+                            chosen = (c2, v, st)
+                    break
+            (upper[k], D_out[k], D_in[k], G[k], cert[k]), v, warm = chosen
+            vecs[k], states[k], frames[k] = v, warm, _Frame.of(us, Mk, osb[k], v)
             if lower:
-                keep(k, frames[k].back(ls, Mk, nM, _lower_bound(
-                    ls, frames[k].M, frames[k].nM, frames[k].v, frames[k].v_alt, prev, upper[k], local_search)))
+                fr = frames[k]
+                c, starts[k] = _lower_bound(ls, fr.M, fr.nM, fr.v, fr.v_alt, prev, upper[k],
+                                            search == "everywhere")
+                keep(k, fr.back(ls, Mk, nM, c))
                 prev = best_c[k] if best_c[k] is not None else prev
             bar.update()
         # second pass where it matters: at the frequencies of the largest upper bounds the
         # upper-bound optimisation goes on (2 max_eval more, tol / 3) and the lower bound gets
         # random starts and the neighbours' worst cases
-        order = [k for k in np.argsort(-upper) if upper[k] > 0][: max(int(refine), 0)]
 
         def keep_upper(k, lam, sc, v, nM) -> bool:
             """Certify a refined upper bound at ``k`` and keep it if it is smaller."""
@@ -1388,30 +1496,72 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             if cand[0] >= upper[k]:
                 return False
             upper[k], D_out[k], D_in[k], G[k], cert[k] = cand
-            vecs[k], frames[k] = v, _Frame.of(us, H[k], us.osborne(H[k]), v)
+            vecs[k], frames[k] = v, _Frame.of(us, H[k], osb[k], v)
             return True
 
-        for k in order:
-            if states[k] is None:
-                continue
+        def refine_upper(k):
             nM = float(np.linalg.norm(H[k], 2))
             lam, sc, v, states[k] = us.resume(H[k], states[k], tol / 3, 2 * int(max_eval))
             keep_upper(k, lam, sc, v, nM)
             # and a cold start there: a warm state carried along the sweep can stall above the
             # cold optimum (VEGA loop at 60 s, its peak at 70 rad/s: 0.4775 warm, 0.4677 cold);
             # both bounds are certified, the smaller is kept
-            lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval))
+            lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval), cold=osb[k],
+                                      beat=upper[k] ** 2)
             if keep_upper(k, lam, sc, v, nM):
                 states[k] = st
-        if lower and local_search and refine > 0:
+
+        def peak_searches():
+            # local searches where they can raise the peak lower bound: in decreasing order of
+            # the upper bound while it exceeds the largest lower bound so far by more than the
+            # requested accuracy (upper[k] bounds whatever a search at k can find)
+            for k in np.argsort(-upper, kind="stable"):
+                if upper[k] <= low.max() * (1 + tol):
+                    break
+                if states[k] is None:
+                    continue
+                nM = float(np.linalg.norm(H[k], 2))
+                fr = frames[k]             # (the balancing, hence fr.M, is that of the sweep)
+                cand = list(starts[k])
+                if best_c[k] is not None and best_c[k].method == "warm":
+                    cand.append(fr.into(best_c[k]))
+                for j in (k - 1, k + 1):
+                    if 0 <= j < nw and best_c[j] is not None:
+                        st = ls.from_Q(fr.M, [val / best_c[j].norm for val in best_c[j].values], "local")[1]
+                        if st is not None:
+                            cand.append(st)
+                keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k],
+                                                          enough=upper[k] / (1 + tol))))
+
+        if search == "peak":
+            peak_searches()
+            # the upper bound's peak: refine the frequency of the largest upper bound until that
+            # is one already refined, or it meets the peak lower bound to tol / 3 (refining
+            # elsewhere cannot change max(upper))
+            done: set = set()
+            for _ in range(max(int(refine), 0)):
+                k = int(np.argmax(upper))
+                if k in done or upper[k] <= 0 or upper[k] <= low.max() * (1 + tol / 3):
+                    break
+                done.add(k)
+                if states[k] is not None:
+                    refine_upper(k)
+            order = [k for k in np.argsort(-upper, kind="stable")[: max(int(refine), 0)]
+                     if upper[k] > low.max() * (1 + tol)]
+        else:
+            order = [k for k in np.argsort(-upper) if upper[k] > 0][: max(int(refine), 0)]
             for k in order:
-                if low[k] >= upper[k] * (1 - 1e-6):
+                if states[k] is not None:
+                    refine_upper(k)
+        if search != "off" and refine > 0:
+            for k in order:
+                if low[k] >= upper[k] * (1 - 1e-6) or states[k] is None:
                     continue
                 nM = float(np.linalg.norm(H[k], 2))
                 seeds = [best_c[j] for j in (k - 1, k + 1) if 0 <= j < nw and best_c[j] is not None]
                 fr = frames[k]
                 keep(k, fr.back(ls, H[k], nM, _refine_lower(
-                    ls, fr.M, fr.nM, fr.to(best_c[k]), [fr.to(c) for c in seeds], upper[k],
+                    ls, fr.M, fr.nM, fr.into(best_c[k]), [fr.to(c) for c in seeds], upper[k],
                     int(random_starts), np.random.default_rng([seed, k]))))
     bar.close()
     if np.any(cert != "DG") and np.any(cert[cert != "zero"] != "DG"):
@@ -1457,6 +1607,14 @@ class _Frame:
     def to(self, c: _Candidate | None) -> _Candidate | None:
         """A candidate of ``M`` as one of ``Mt`` (same ``Delta``; the null vector is not used)."""
         return None if c is None else _Candidate(c.values, c.x, c.method, c.norm, c.residual, c.Delta)
+
+    def into(self, c: _Candidate | None) -> _Candidate | None:
+        """A verified candidate of ``M`` as one of ``Mt``, its null vector mapped too
+        (``xt = T_out x``)."""
+        if c is None:
+            return None
+        xt = np.linalg.solve(self.Ti_out, np.asarray(c.x, complex))
+        return _Candidate(c.values, xt, c.method, c.norm, c.residual, c.Delta)
 
     def back(self, ls: "_LowerSolver", M: np.ndarray, nM: float, c: _Candidate | None) -> _Candidate | None:
         """The candidate for the original ``M``, verified there (``None`` if it fails)."""
@@ -1508,17 +1666,18 @@ def _lower_bound(ls: _LowerSolver, M, nM, v, v_alt, prev, upper, local_search: b
             starts.append(s)
     verified = [c for c in exact if ls.verify(M, c, nM)]
     best = min(verified, key=lambda c: c.norm) if verified else None
+    cand = sorted(starts, key=lambda c: _cand_size(ls, c))[:1]
     if not local_search or (best is not None and 1.0 / best.norm >= upper * (1 - 1e-6)):
-        return best
+        return best, cand
     # local searches in this pass: from the largest eigenvalue of M Q (power iteration or the
     # previous frequency's worst case, whatever its phase) and from the previous frequency's
     # exact worst case if that is the best so far. (Starting from the exact candidates alone lost
     # the lower bound on the VEGA loop: there the real eigenvalue of M, mu >= 0.045, is a local
     # optimum, while the power iteration's start led to 0.20-0.63, within 1-25 % of the upper.)
-    cand = sorted(starts, key=lambda c: _cand_size(ls, c))[:1]
+    first = list(cand)
     if best is not None and best.method == "warm":
         cand.append(best)
-    return _local_from(ls, M, nM, cand, best, upper)
+    return _local_from(ls, M, nM, cand, best, upper), first
 
 
 def _refine_lower(ls: _LowerSolver, M, nM, best, seeds, upper, n_random: int,
@@ -1537,9 +1696,12 @@ def _refine_lower(ls: _LowerSolver, M, nM, best, seeds, upper, n_random: int,
     return _local_from(ls, M, nM, cand, best, upper)
 
 
-def _local_from(ls, M, nM, cand, best, upper):
+def _local_from(ls, M, nM, cand, best, upper, enough: float | None = None):
+    """Local searches from ``cand`` in turn until a lower bound reaches ``enough`` (default: the
+    upper bound to 1e-6)."""
+    enough = upper * (1 - 1e-6) if enough is None else enough
     for c0 in cand:
-        if best is not None and 1.0 / best.norm >= upper * (1 - 1e-6):
+        if best is not None and 1.0 / best.norm >= enough:
             break
         r = ls.local(M, c0)
         if r is not None and ls.verify(M, r, nM) and (best is None or r.norm < best.norm):
