@@ -28,6 +28,10 @@ VV05_BASELINE = 'zeta_drift = { value = 0.7, unit = "-", source = "estimate: wel
     ('phase_modes = { value = [1, 3], unit = "-", source = "x" }', r"field 'baseline.phase_modes': mode 3 but the bending model has 2 modes"),
     ('phase_modes = { value = [2, 1], unit = "-", source = "x" }', r"field 'baseline.phase_modes'.*increasing"),
     ('notch_modes = { value = 2, unit = "-", source = "x" }', r"field 'baseline.notch_modes': unknown field"),
+    ('notch_mode = { value = 2, unit = "deg", source = "x" }', r"field 'baseline.notch_mode': unit 'deg'"),
+    ('notch_mode = { value = [2], unit = "-", source = "x" }', r"field 'baseline.notch_mode': value \[2.0\] is a list"),
+    ('notch_mode = { value = 1, unit = "-", source = "x" }\nphase_modes = { value = [1], unit = "-", source = "x" }',
+     r"field 'baseline.notch_mode': mode 1 is also in phase_modes"),
 ])
 def test_bad_architecture_fields(mission_copy, edit, line, match):
     edit(mission_copy / "mission.toml", VV05_BASELINE, VV05_BASELINE + "\n" + line)

@@ -88,7 +88,7 @@ class BaselineRule:
     ``w, zeta``: attitude pole pair of :func:`pd_gains`; ``w_drift, zeta_drift``: drift pair of
     :func:`drift_gains`; H3 notch at ``notch_ratio * omega[notch_mode]`` with dampings
     ``notch_zn`` (zeros) and ``notch_zd`` (poles); H4 low-pass at ``lp_ratio * omega[lp_mode]``
-    with damping ``lp_zeta`` (modes 1-based; ``lp_mode`` beyond the mission's modes uses the last);
+    with damping ``lp_zeta`` (modes 1-based, at most the mission's number of modes);
     H1 lead-lag ``(s/w_z + 1)/(s/w_p + 1)`` on the attitude path with ``w_z = h1_z w``,
     ``w_p = h1_p w`` (``h1_z == h1_p``: identity). The filter roles (``notch_mode``, ``lp_mode``,
     and which modes are phase-stabilised) are the mission's (:func:`architecture`, optional

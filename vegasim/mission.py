@@ -483,19 +483,40 @@ def _check_table_ranges(m: Mission) -> None:
                                    "(structural damping of launcher modes is 0.005-0.05)")
 
 
+#: bending modes the baseline's loop margins read (:func:`vegasim.loops.point_margins` ``modes``)
+BASELINE_READ_MODES = 2
+
+
 def _check_baseline_modes(m: Mission, toml: pathlib.Path) -> None:
-    """The optional ``[baseline]`` mode fields (``notch_mode``, ``lp_mode``, ``phase_modes``) are
-    whole mode numbers of the mission's bending model."""
+    """The optional ``[baseline]`` mode fields (``notch_mode``, ``lp_mode``: one number each;
+    ``phase_modes``: a number or a list) are whole mode numbers, unit ``"-"``, of the mission's
+    bending model; a phase-stabilised mode is one of the modes the loop margins read
+    (:data:`BASELINE_READ_MODES`) and is not the notched one."""
     sec = m.values.get("baseline", {})
+    if not any(k in sec for k in ("notch_mode", "lp_mode", "phase_modes")):
+        return
+    raw = tomllib.loads(_read_text(toml)).get("baseline", {})
     for key in ("notch_mode", "lp_mode", "phase_modes"):
         if key not in sec:
             continue
+        if raw[key]["unit"] != "-":
+            raise _err(toml, f"baseline.{key}", f"unit '{raw[key]['unit']}': a mode number has unit '-'")
+        if key != "phase_modes" and isinstance(sec[key], tuple):
+            raise _err(toml, f"baseline.{key}", f"value {list(sec[key])} is a list: give one mode number")
         vals = sec[key] if isinstance(sec[key], tuple) else (sec[key],)
         for v in vals:
             if v != int(v) or v < 1:
                 raise _err(toml, f"baseline.{key}", f"value {v:g} is not a mode number (1, 2, ...)")
             if m.n_modes and v > m.n_modes:
                 raise _err(toml, f"baseline.{key}", f"mode {v:g} but the bending model has {m.n_modes} modes")
+            if key == "phase_modes" and v > BASELINE_READ_MODES:
+                raise _err(toml, "baseline.phase_modes", f"mode {v:g}: the baseline's loop margins read modes "
+                           f"1-{BASELINE_READ_MODES} only")
+    phase = sec.get("phase_modes", ())
+    phase = phase if isinstance(phase, tuple) else (phase,)
+    if "notch_mode" in sec and sec["notch_mode"] in phase:
+        raise _err(toml, "baseline.notch_mode", f"mode {sec['notch_mode']:g} is also in phase_modes: a notched "
+                   "mode is gain-stabilised")
 
 
 def _cross_checks(m: Mission, toml: pathlib.Path) -> None:
