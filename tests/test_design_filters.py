@@ -186,3 +186,18 @@ def test_stored_legacy_weights_have_the_default_design_plant(m):
         f"{LEGACY_WEIGHTS} was calibrated without the bending filters: run 'vega tune --design legacy'")
     for t, rec in doc["meta"]["design_filters"].items():
         assert rec["bending"] == pytest.approx(baseline_filters(m, float(t)), rel=1e-12), t
+
+
+def test_weights_of_other_fixed_filters_are_refused(tmp_path, mission):
+    """Weights recorded with the fixed filters the mission's baseline has today pass; a record whose
+    notch frequency differs (a re-searched baseline rule) is refused, naming the file and the point."""
+    from vegasim.tune_cli import check_weights_design_plant, design_filters_record
+
+    rec = design_filters_record(mission, [50.0], True)
+    f = _weights_file(tmp_path / "w.json", {"bending_filters": True, "design_filters": rec})
+    check_weights_design_plant(f, True, mission, [50.0])
+    rec["50"]["bending"]["notch_w"] *= 1.01
+    g = _weights_file(tmp_path / "g.json", {"bending_filters": True, "design_filters": rec})
+    with pytest.raises(ValueError, match=f"{g}: weights calibrated at t = 50 s with other fixed filters") as e:
+        check_weights_design_plant(g, True, mission, [50.0])
+    assert "\n" not in str(e.value)

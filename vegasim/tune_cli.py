@@ -52,10 +52,9 @@ def find_legacy_weights(mission=None) -> pathlib.Path:
                      + "; run 'vega tune --design legacy' first or give --weights FILE")
 
 
-def weights_bending_filters(path) -> bool:
-    """``meta.bending_filters`` of a weights JSON (:func:`vegasim.design.save_weights`): whether its
-    design plant had the bending filters H3 H4; a file without the record predates the option and
-    was made without them (``False``). A one-line ValueError naming the file if it cannot be read."""
+def _weights_meta(path) -> dict:
+    """``meta`` of a weights JSON (:func:`vegasim.design.save_weights`; ``{}`` without one). A
+    one-line ValueError naming the file if it cannot be read."""
     import json
 
     p = pathlib.Path(path)
@@ -64,16 +63,26 @@ def weights_bending_filters(path) -> bool:
     except (OSError, json.JSONDecodeError) as exc:
         raise ValueError(f"{p}: cannot read weights JSON: {exc}") from None
     meta = doc.get("meta", {}) if isinstance(doc, dict) else {}
-    v = meta.get("bending_filters", False) if isinstance(meta, dict) else False
+    return meta if isinstance(meta, dict) else {}
+
+
+def weights_bending_filters(path) -> bool:
+    """``meta.bending_filters`` of a weights JSON (:func:`vegasim.design.save_weights`): whether its
+    design plant had the bending filters H3 H4; a file without the record predates the option and
+    was made without them (``False``). A one-line ValueError naming the file if it cannot be read."""
+    v = _weights_meta(path).get("bending_filters", False)
     if not isinstance(v, bool):
-        raise ValueError(f"{p}: meta.bending_filters must be true or false, got {v!r}")
+        raise ValueError(f"{path}: meta.bending_filters must be true or false, got {v!r}")
     return v
 
 
-def check_weights_design_plant(path, bending: bool) -> None:
-    """Refuse stored weights calibrated on another design plant than this run's (with or without
-    the bending filters H3 H4): the weights are calibrated *for* a plant, and tuning another with
-    them gives neither design's gains. One-line ValueError naming the file and the remedy."""
+def check_weights_design_plant(path, bending: bool, mission=None, times=()) -> None:
+    """Refuse stored weights calibrated on another design plant than this run's: with or without
+    the bending filters H3 H4, or (with ``mission``) other fixed filters at one of the ``times``
+    than the mission's baseline has today (``meta.design_filters``, e.g. after a re-searched
+    baseline rule; compared to 1e-6 relative, the rule file's 10 digits). The weights are
+    calibrated *for* a plant, and tuning another with them gives neither design's gains.
+    One-line ValueError naming the file, the point and the remedy."""
     stored = weights_bending_filters(path)
     if stored != bending:
         have = "with" if stored else "without"
@@ -82,6 +91,25 @@ def check_weights_design_plant(path, bending: bool) -> None:
         raise ValueError(f"{path}: weights calibrated {have} the bending filters H3 H4 in the design plant, "
                          f"this run tunes {want} them: recalibrate with 'vega tune --design legacy' "
                          f"(same filter option) or {fix}")
+    rec = _weights_meta(path).get("design_filters")
+    if mission is None or not isinstance(rec, dict):
+        return
+    now = design_filters_record(mission, times, bending)
+    for key, cur in now.items():
+        if key in rec and not _same_filters(rec[key], cur):
+            raise ValueError(f"{path}: weights calibrated at t = {key} s with other fixed filters than the "
+                             f"baseline's today (meta.design_filters {rec[key]} against {cur}): recalibrate "
+                             "with 'vega tune --design legacy'")
+
+
+def _same_filters(a, b, rtol: float = 1e-6) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_filters(a[k], b[k], rtol) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same_filters(x, y, rtol) for x, y in zip(a, b))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return abs(a - b) <= rtol * max(abs(a), abs(b))
+    return a == b
 
 
 def design_filters_record(m, times, bending: bool) -> dict:
@@ -213,7 +241,7 @@ def cmd_tune(args) -> int:
     bending = not args.no_bending_filters
     if wfile is not None:
         weights = load_weights(wfile)
-        check_weights_design_plant(wfile, bending)
+        check_weights_design_plant(wfile, bending, m, times)
         missing = [t for t in times if t not in weights]
         if missing:
             raise ValueError(f"{wfile}: no weights for t = {missing}")
@@ -304,7 +332,7 @@ def cmd_tune(args) -> int:
     tf = anchor
     Kt = df.loc[df["t"] == tf, ["Kp", "Kd", "Kz", "Kzd"]].to_numpy().ravel()
     if wind is None:
-        p = tune_plots.fig9_bode(m, tf, used[tf], Kb[tf], Kt, out / "fig9_bode.png")
+        p = tune_plots.fig9_bode(m, tf, used[tf], Kb[tf], Kt, out / "fig9_bode.png", bending_filters=bending)
         print(f"wrote {p}")
     else:
         scheds = {"baseline": base_df}

@@ -35,14 +35,15 @@ def _mag(sys, omega):
     return np.abs(np.asarray(r))
 
 
-def fig9_bode(mission, t, weights, K_base, K_tuned, path, omega=None):
+def fig9_bode(mission, t, weights, K_base, K_tuned, path, omega=None, bending_filters: bool = True):
     """Closed-loop magnitudes ``|e_i/d'_j|`` (inputs scaled by ``W_in``) of baseline and tuned
-    gains with the bound ``|W_out,i^-1|``; outputs in deg, m or kPa deg per unit scaled input.
-    Writes ``path``; returns it."""
-    return _save(fig9_figure(mission, t, weights, K_base, K_tuned, omega), path)
+    gains with the bound ``|W_out,i^-1|``; outputs in deg, m or kPa deg per unit scaled input, in
+    the design plant the gains were tuned on (``bending_filters``: the baseline's H3 H4 at the TVC
+    command, ``vega tune`` without ``--no-bending-filters``). Writes ``path``; returns it."""
+    return _save(fig9_figure(mission, t, weights, K_base, K_tuned, omega, bending_filters), path)
 
 
-def fig9_figure(mission, t, weights, K_base, K_tuned, omega=None) -> Figure:
+def fig9_figure(mission, t, weights, K_base, K_tuned, omega=None, bending_filters: bool = True) -> Figure:
     """The Figure of :func:`fig9_bode` (not saved)."""
 
     from synthesis import lft_lower
@@ -51,8 +52,8 @@ def fig9_figure(mission, t, weights, K_base, K_tuned, omega=None) -> Figure:
     from .operating_point import operating_point
 
     om = np.logspace(-3, 3, 600) if omega is None else omega
-    # the loop the gains are flown in: the baseline's H3 H4 at the TVC command (as tune_point)
-    P = unweighted_plant(mission, t, filters=baseline_filters(mission, t))
+    # the design plant of the tuning (tune_point's filters): with the baseline's H3 H4 at the TVC command
+    P = unweighted_plant(mission, t, filters=baseline_filters(mission, t) if bending_filters else None)
     Win = diag(*weights.input_weights(), np.eye(1))
     import control
 
