@@ -40,8 +40,9 @@ rigid design plant, the law they are flown with (:mod:`vegasim.controller`,
   in the rigid band (its corners at 0.15-0.9 times the attitude bandwidth): without it the rigid
   problem tunes a different law and the calibration stalled at 4-20 % at four of the nine points
   (measured);
-* the bending filters ``H3`` (notch, mode 1) and ``H4`` (low-pass, upper modes) in series at the
-  TVC command, between the tuned law's output ``beta_c`` and the delay and actuator
+* the bending filters ``H3`` (notch) and ``H4`` (low-pass) in series at the TVC command (their
+  modes are the mission's architecture, :func:`vegasim.baseline.architecture`: on vv05-like the
+  paper's, notch on mode 1 and low-pass on mode 2), between the tuned law's output ``beta_c`` and the delay and actuator
   (:func:`baseline_filters`, ``filters=`` of :func:`design_plant`; ``"baseline"`` by default in
   :func:`tune_point` and :func:`calibrate_point`). Their notch and low-pass sit at 13-31 rad/s,
   but their phase lag reaches down to the attitude crossover: 10-25 deg there on vv05-like, an
@@ -50,7 +51,8 @@ rigid design plant, the law they are flown with (:mod:`vegasim.controller`,
   loop; without them the rigid problem tunes for a loop with ~0.2 s less lag. Measured on
   vv05-like (fresh ``vega tune --design legacy``, max relative gain error): without H3 H4,
   0.09-0.47 % at 20-30 and 60-80 s but 6.5 / 10.4 / 14.2 / 15.9 % at 40 / 50 / 5 / 90 s; with
-  them, 0.03-0.44 % at all seven points 20-80 s, 6.0 % at 90 s and 15.1 % at 5 s, where the
+  them, 0.01-0.49 % at all seven points 20-80 s, 6.1 % at 90 s and 14.5 % at 5 s (the bundled
+  run, ``results/tune/legacy/comparison.csv``), where the
   mismatch is a local minimum over all six :data:`CAL_CANDIDATES` (no Gauss-Newton descent).
   The rigid-body and sensor models stay the paper's (``modes=0``: the bending modes themselves are
   not in the design plant; the Table 2 margins of the flexible loop are checked afterwards, or
