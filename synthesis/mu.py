@@ -1360,8 +1360,9 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     refine : int
         After the sweep, up to ``refine`` frequencies of the largest upper bounds get a second
         pass: the upper-bound optimisation continues (``2 max_eval`` more evaluations at
-        ``tol / 3``) and also restarts cold with the same budget (the smaller certified bound is
-        kept), and where the gap is open the lower bound gets local searches from the
+        ``tol / 3``) and also restarts cold with the same budget (abandoned when clearly losing,
+        and then run in full if the gap to the peak lower bound is still open; the smaller
+        certified bound is kept), and where the gap is open the lower bound gets local searches from the
         neighbouring frequencies' worst cases and from ``random_starts`` random members of ``Q``.
         With ``local_search='peak'`` (and ``lower``) the pass follows the peak: the frequency of the largest
         upper bound is refined until that is one already refined or it meets the peak lower
@@ -1505,11 +1506,17 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             keep_upper(k, lam, sc, v, nM)
             # and a cold start there: a warm state carried along the sweep can stall above the
             # cold optimum (VEGA loop at 60 s, its peak at 70 rad/s: 0.4775 warm, 0.4677 cold);
-            # both bounds are certified, the smaller is kept
-            lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval), cold=osb[k],
-                                      beat=upper[k] ** 2)
-            if keep_upper(k, lam, sc, v, nM):
-                states[k] = st
+            # both bounds are certified, the smaller is kept. The cold start is abandoned when
+            # clearly losing (:func:`_abandon_rule`), and then run again with its full budget if the
+            # upper bound here still stands above the peak lower bound (an abandoned cold start
+            # kept the VEGA loop's 50 s peak at 0.5364, 56.8 rad/s, where the full run certifies
+            # 0.4897)
+            for beat in (upper[k] ** 2, None):
+                lam, sc, v, st = us.solve(H[k], None, tol / 3, 2 * int(max_eval), cold=osb[k], beat=beat)
+                if keep_upper(k, lam, sc, v, nM):
+                    states[k] = st
+                if upper[k] <= low.max() * (1 + tol / 3):
+                    break
 
         def peak_searches():
             # local searches where they can raise the peak lower bound: in decreasing order of
@@ -1640,9 +1647,11 @@ class _Frame:
         return out if ls.verify(M, out, nM) else None
 
 
-def _lower_bound(ls: _LowerSolver, M, nM, v, v_alt, prev, upper, local_search: bool) -> _Candidate | None:
+def _lower_bound(ls: _LowerSolver, M, nM, v, v_alt, prev, upper, local_search: bool
+                 ) -> tuple[_Candidate | None, list]:
     """Best verified perturbation at one frequency (first pass), for ``M`` in the frame of the
-    upper bound's scalings (:class:`_Frame`).
+    upper bound's scalings (:class:`_Frame`), and the local-search starts it chose (for a later
+    search: ``local_search='peak'``): ``(best or None, starts)``.
 
     Exact candidates: the power iteration from the upper bound's eigenvector ``v`` (with
     ``w = v`` and ``w = v_alt``), the real eigenvalues of ``M`` and the previous frequency's
