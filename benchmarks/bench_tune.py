@@ -59,7 +59,8 @@ def main() -> None:
     wpath = pathlib.Path(a.weights)
     if wpath.is_file():
         W = load_weights(wpath)
-        wsrc = str(wpath)
+        wpath = wpath.resolve()
+        wsrc = str(wpath.relative_to(ROOT)) if wpath.is_relative_to(ROOT) else str(wpath)  # no machine path in the log
     else:
         W = {t: DesignWeights.from_guidelines(*k) for t, k in Kb.items()}
         wsrc = f"Table 3 guidelines from the {src} baseline"
