@@ -51,18 +51,19 @@ def test_mode_terms_by_hand(mission):
     """Units of slack: 1 dB on peaks, 5 ms on delay margins (hand arithmetic)."""
     req, dreq = nominal_requirements(mission), nominal_requirements(mission, "dispersed")
     assert SLACK["dmf_s_min"] == 0.005 and SLACK["gmf_db_max"] == -1.0
-    rd = types.SimpleNamespace(mode_peak_db=(12.0, -3.5), mode_dmf_s=(req["dmf_s_min"] - 0.005, float("inf")))
+    rd = types.SimpleNamespace(mode_peak_db=(12.0, -3.5), mode_dmf_s=(req["dmf_s_min"] - 0.005, float("inf")),
+                               mode_phase_stabilised=(True, False))
     # nominal: mode 1 phase-stabilised 10 ms short of DMf + slack (2 units); mode 2 0.5 dB above GMf - slack
     assert _mode_terms(rd, req, SLACK, (1,)) == pytest.approx([2.0, 0.5])
     # the paper's roles: mode 1 read as gain-stabilised, 15 dB above GMf - slack
     assert _mode_terms(rd, req, SLACK, ()) == pytest.approx([16.0, 0.5])
     # a phase mode must stay 1 dB above 0 dB nominally
-    low = types.SimpleNamespace(mode_peak_db=(0.25,), mode_dmf_s=(1.0,))
+    low = types.SimpleNamespace(mode_peak_db=(0.25,), mode_dmf_s=(1.0,), mode_phase_stabilised=(True,))
     assert _mode_terms(low, req, SLACK, (1,)) == pytest.approx([0.75])
     # at a corner (no slack) a phase mode that fell below 0 dB is read as gain-stabilised (GMf)
-    dipped = types.SimpleNamespace(mode_peak_db=(-1.0,), mode_dmf_s=(float("inf"),))
+    dipped = types.SimpleNamespace(mode_peak_db=(-1.0,), mode_dmf_s=(float("inf"),), mode_phase_stabilised=(False,))
     assert _mode_terms(dipped, dreq, None, (1,)) == pytest.approx([-1.0 - dreq["gmf_db_max"]])
-    ok = types.SimpleNamespace(mode_peak_db=(8.0,), mode_dmf_s=(dreq["dmf_s_min"] + 1e-3,))
+    ok = types.SimpleNamespace(mode_peak_db=(8.0,), mode_dmf_s=(dreq["dmf_s_min"] + 1e-3,), mode_phase_stabilised=(True,))
     assert _mode_terms(ok, dreq, None, (1,)) == [0.0]
 
 

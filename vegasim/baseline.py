@@ -352,14 +352,16 @@ def _mode_terms(reading, req: dict, slack: dict | None, phase_modes) -> list[flo
 
     A mode of ``phase_modes`` (1-based) must be phase-stabilised: its band peak above 0 dB (by
     1 dB with ``slack``) and its delay margin above the DMf bound (plus slack; 5 ms = one unit);
-    without ``slack`` (a flag corner) a peak that falls below 0 dB is read as the margins read it,
-    gain-stabilised, against the GMf bound. Every other mode must be gain-stabilised below the GMf
+    without ``slack`` (a flag corner) a mode the reading classifies as gain-stabilised
+    (``mode_phase_stabilised``: its peak below 0 dB) is judged as the margins judge it, against the
+    GMf bound. Every other mode must be gain-stabilised below the GMf
     bound (minus slack)."""
     sg = slack["gmf_db_max"] if slack else 0.0
     sd = slack["dmf_s_min"] if slack else 0.0
     out = []
-    for i, (pk, dmf) in enumerate(zip(reading.mode_peak_db, reading.mode_dmf_s), start=1):
-        if i in phase_modes and (slack or pk > 0.0):
+    for i, (pk, dmf, phase) in enumerate(zip(reading.mode_peak_db, reading.mode_dmf_s,
+                                             reading.mode_phase_stabilised), start=1):
+        if i in phase_modes and (slack or phase):
             lack = max(0.0, req["dmf_s_min"] + sd - dmf) if math.isfinite(dmf) else 0.0
             out.append(max(0.0, (1.0 if slack else 0.0) - pk) + lack / 0.005)
         else:
