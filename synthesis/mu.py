@@ -1532,11 +1532,8 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 cand = list(starts[k])
                 if best_c[k] is not None and best_c[k].method == "warm":
                     cand.append(fr.into(best_c[k]))
-                for j in (k - 1, k + 1):
-                    if 0 <= j < nw and best_c[j] is not None:
-                        st = ls.from_Q(fr.M, [val / best_c[j].norm for val in best_c[j].values], "local")[1]
-                        if st is not None:
-                            cand.append(st)
+                cand += _seed_starts(ls, fr.M, [best_c[j] for j in (k - 1, k + 1)
+                                                if 0 <= j < nw and best_c[j] is not None])
                 keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k],
                                                           enough=upper[k] / (1 + tol))))
 
@@ -1693,16 +1690,23 @@ def _refine_lower(ls: _LowerSolver, M, nM, best, seeds, upper, n_random: int,
                   rng: np.random.Generator) -> _Candidate | None:
     """Second pass: local searches from the neighbouring frequencies' worst cases (re-scaled
     to this frequency) and from ``n_random`` random members of ``Q``."""
-    cand = []
-    for c in seeds:
-        s = ls.from_Q(M, [val / c.norm for val in c.values], "local")[1]
-        if s is not None:
-            cand.append(s)
+    cand = _seed_starts(ls, M, seeds)
     for _ in range(n_random):
         s = ls.from_Q(M, ls.random_Q(rng), "local")[1]
         if s is not None:
             cand.append(s)
     return _local_from(ls, M, nM, cand, best, upper)
+
+
+def _seed_starts(ls: _LowerSolver, M, seeds) -> list:
+    """Local-search starts at ``M`` from other frequencies' worst cases ``seeds`` (their values
+    re-scaled to unit size), in order; seeds that give no start are skipped."""
+    out = []
+    for c in seeds:
+        s = ls.from_Q(M, [val / c.norm for val in c.values], "local")[1]
+        if s is not None:
+            out.append(s)
+    return out
 
 
 def _local_from(ls, M, nM, cand, best, upper, enough: float | None = None):
