@@ -314,8 +314,37 @@ def test_select_parameters_takes_the_best_conditioned_square_subset():
     smin = {s: np.linalg.svd(J.loc[list(s)].to_numpy(), compute_uv=False)[-1]
             for s in itertools.combinations(J.index, 4)}
     assert smin[sel] == max(smin.values())
+
     sel2 = select_parameters(J, exclude={frozenset(sel)})
     assert set(sel2) != set(sel) and smin[sel2] == max(v for s, v in smin.items() if set(s) != set(sel))
+
+
+def test_calibration_bounds_of_a_negative_weight_bracket_its_start(m):
+    """``h_psi_db`` (-60 dB, a negative level) gets bounds ``[30 v, v/30]`` around its start, not the
+    inverted pair that clamped every step to -1800 dB; a positive weight keeps ``[v/30, 30 v]`` and
+    ``S_max`` its floor. Oracle: the definition of :data:`CAL_RANGE` (a factor either way)."""
+    import vegasim.design as D
+
+    w = DesignWeights.for_mission(m).replace(S_max=1.2)
+    lo, hi = D._cal_bounds(m, 50.0, w, ("h_psi_db", "z_max", "S_max"))
+    assert lo["h_psi_db"] == pytest.approx(-60.0 * D.CAL_RANGE) and hi["h_psi_db"] == pytest.approx(-60.0 / D.CAL_RANGE)
+    assert lo["z_max"] == pytest.approx(w.z_max / D.CAL_RANGE) and hi["z_max"] == pytest.approx(w.z_max * D.CAL_RANGE)
+    assert lo["S_max"] == D.S_MAX_FLOOR and hi["S_max"] == pytest.approx(1.2 * D.CAL_RANGE)
+
+
+@pytest.mark.parametrize("cand, word", [(("W_psidc", "S_max", "z_max", "W_n"), "'W_n'"),
+                                        (("W_psidc", "S_max", "z_max", "W_typo"), "'W_typo'"),
+                                        (("W_psidc", "S_max", "z_max"), "at least four"),
+                                        (("W_psidc", "S_max", "z_max", "z_max"), "at least four"),
+                                        (("W_psidc", "S_max", "z_max", "W_zc", "z_max"), "'z_max' is given twice")])
+def test_calibrate_point_rejects_bad_candidates_in_one_line(m, cand, word):
+    """A candidate that is not a scalar weight (the 4-vector ``W_n``, a typo) or fewer than four distinct
+    ones (or one given twice) fail before any tuning, in one line naming ``candidates``."""
+    from vegasim.design import calibrate_point
+
+    with pytest.raises(ValueError, match="candidates") as exc:
+        calibrate_point(m, 50.0, [0.6, 0.37, -7e-5, -8e-4], candidates=cand)
+    assert word in str(exc.value) and "\n" not in str(exc.value)
 
 
 def test_tune_schedule_bad_mission_fails_before_the_pool():

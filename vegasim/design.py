@@ -566,8 +566,12 @@ def calibrate_point(mission: Mission, t: float, K_baseline: Sequence[float], wei
     to ``hinf_tol`` (so that ``K(w)`` is smooth enough for differences). The best weights are then
     tuned from ``starts`` random starts (the baseline enters the weights only, never the starting
     gains) and ``rel_error`` is the mismatch of *that* tuning, reported whatever it is.
+
+    ``candidates``: the weights step 1 may select from (at least four distinct scalar fields of
+    :class:`DesignWeights`, :data:`CAL_CANDIDATES` by default; a one-line ValueError otherwise).
     """
     Kb = np.asarray(K_baseline, float).ravel()
+    candidates = _check_candidates(candidates)
     h1, filters = _resolve_fixed(mission, t, "baseline", filters)
     h_u = abs(float(Kb[0])) * h1_hf_gain(h1)  # HF gain of beta_c/psi_c: Kp H1(inf)
     w_start = (weights0 if weights0 is not None
@@ -595,10 +599,7 @@ def _calibrate_from(mission, t, Kb, w_start, h1, cal_starts, seed, tol, wind, hi
                     reselect, filters=None):
     """Steps 1-4 of :func:`calibrate_point` from ``w_start`` with the fixed ``h1``:
     ``(weights, rel_error, tunings, params, history)``."""
-    lo = {p: _param_value(mission, t, w_start, p) / CAL_RANGE for p in candidates}
-    hi = {p: _param_value(mission, t, w_start, p) * CAL_RANGE for p in candidates}
-    if "S_max" in lo:
-        lo["S_max"] = max(lo["S_max"], S_MAX_FLOOR)
+    lo, hi = _cal_bounds(mission, t, w_start, candidates)
     w, n_tot, hist = w_start, 0, []
     err = np.full(4, np.inf)
     params: tuple = ()
@@ -624,6 +625,35 @@ def _calibrate_from(mission, t, Kb, w_start, h1, cal_starts, seed, tol, wind, hi
         if np.max(np.abs(err)) < tol / 2:
             break
     return w, err, n_tot, params, hist
+
+
+def _cal_bounds(mission: Mission, t: float, w: DesignWeights, candidates: Sequence[str]) -> tuple[dict, dict]:
+    """``(lower, upper)`` of each calibrated parameter: within a factor :data:`CAL_RANGE` of its
+    value in ``w``, of either sign (``h_psi_db`` is a negative level in dB: ``v/30 > 30 v`` there, and
+    unsorted bounds pinned it at 30 times its start), ``S_max`` not below :data:`S_MAX_FLOOR`."""
+    lo, hi = {}, {}
+    for p in candidates:
+        v = _param_value(mission, t, w, p)
+        lo[p], hi[p] = sorted((v / CAL_RANGE, v * CAL_RANGE))
+    if "S_max" in lo:
+        lo["S_max"] = max(lo["S_max"], S_MAX_FLOOR)
+    return lo, hi
+
+
+def _check_candidates(candidates) -> tuple[str, ...]:
+    """``candidates`` of :func:`calibrate_point` as a tuple: at least four distinct scalar fields of
+    :class:`DesignWeights` (``W_n`` is a 4-vector); a one-line ValueError otherwise."""
+    scalar = [f.name for f in dataclasses.fields(DesignWeights) if f.name != "W_n"]
+    cand = tuple(candidates)
+    bad = [p for p in cand if p not in scalar]
+    if bad:
+        raise ValueError(f"candidates: {bad[0]!r} is not a scalar weight of DesignWeights (one of {', '.join(scalar)})")
+    if len(set(cand)) < 4:
+        raise ValueError(f"candidates: need at least four distinct weights for the four gains, got {list(cand)}")
+    twice = [p for i, p in enumerate(cand) if p in cand[:i]]
+    if twice:
+        raise ValueError(f"candidates: {twice[0]!r} is given twice")
+    return cand
 
 
 def _calibrate_chain(args):
