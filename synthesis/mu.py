@@ -459,30 +459,39 @@ class _UpperSolver:
         self.I_in = np.eye(S.n_in)
         self.I_out = np.eye(S.n_out)
         self._groups = None
+        # flat (row-major) positions for the evaluation's gathers and scatters: the gradient reads
+        # the entries of dense rank-2a products at the parameters' positions
+        ni, no = S.n_in, S.n_out
+        self.f_dg_in, self.f_dg_out = self.dg_in * (ni + 1), self.dg_out * (no + 1)
+        self.f_full_in, self.f_full_out = self.full_in * (ni + 1), self.full_out * (no + 1)
+        self.f_off_in, self.f_off_out = self.off_in_r * ni + self.off_in_c, self.off_out_r * no + self.off_out_c
+        self.f_g = self.g_out * ni + self.g_in                 # P = Yw V^H (n_out x n_in)
+        self.f_s1, self.f_s2 = self.go_bo * ni + self.go_ai, self.go_ao * ni + self.go_bi
+        self.f_gt_g = self.g_in * no + self.g_out              # Gt (n_in x n_out)
+        self.f_gt_a, self.f_gt_b = self.go_ai * no + self.go_bo, self.go_bi * no + self.go_ao
+        # L_in positions, in unpack's order: diagonal, full-block diagonal, strictly lower
+        self.f_L_in = np.concatenate([self.f_dg_in, self.f_full_in, self.f_off_in])
+        self.f_L_out = np.concatenate([self.f_dg_out, self.f_full_out, self.f_off_out])
 
     # -- parameter maps ---------------------------------------------------------------------
 
     def unpack(self, x: np.ndarray):
         S = self.S
-        L_in = np.zeros((S.n_in, S.n_in), complex)
-        ed = np.exp(x[self.dg_p])
-        L_in[self.dg_in, self.dg_in] = ed
-        ef = np.exp(x[self.full_in_p])
-        L_in[self.full_in, self.full_in] = ef
         off = x[self.off_p] + 1j * x[self.off_p + 1]
-        L_in[self.off_in_r, self.off_in_c] = off
+        vals = np.concatenate([np.exp(x[self.dg_p]), np.exp(x[self.full_in_p]), off])
+        L_in = np.zeros((S.n_in, S.n_in), complex)
+        L_in.ravel()[self.f_L_in] = vals
         if self.square:
             L_out = L_in
         else:
             L_out = np.zeros((S.n_out, S.n_out), complex)
-            L_out[self.dg_out, self.dg_out] = ed
-            L_out[self.full_out, self.full_out] = np.exp(x[self.full_out_p])
-            L_out[self.off_out_r, self.off_out_c] = off
+            L_out.ravel()[self.f_L_out] = np.concatenate([vals[:self.dg_p.size], np.exp(x[self.full_out_p]), off])
         Gt = np.zeros((S.n_in, S.n_out), complex)
-        Gt[self.g_in, self.g_out] = x[self.g_p]
+        gf = Gt.ravel()
+        gf[self.f_gt_g] = x[self.g_p]
         go = x[self.go_p] + 1j * x[self.go_p + 1]
-        Gt[self.go_ai, self.go_bo] = go
-        Gt[self.go_bi, self.go_ao] = go.conj()
+        gf[self.f_gt_a] = go
+        gf[self.f_gt_b] = go.conj()
         return L_in, L_out, Gt
 
     def pack_G(self, Gt: np.ndarray) -> np.ndarray:
@@ -522,7 +531,16 @@ class _UpperSolver:
         """Soft maximum ``tau log sum exp(lambda_k / (lam_ref tau))`` and its gradient; records
         the best exact ``lambda_max`` seen in ``rec``. A non-finite trial point (overflow of
         the exponential parametrisation) gives ``+inf``, which the line search rejects."""
-        H, L_in, L_out, Li_in, Li_out = self.pencil(x, Mt)[:5]
+        L_in, L_out, Gt = self.unpack(x)
+        Li_in = _lower_inverse(L_in, self.I_in)
+        Li_out = Li_in if self.square else _lower_inverse(L_out, self.I_out)
+        # the pencil's matrix L_in^-1 (M^H D_out M + j (G M - M^H G^H)) L_in^-H with one product
+        # fewer than :meth:`pencil`: with A = Mt L_in^-H, N = L_out^H A and Gh N = L_in^-1 Gt A
+        # (L_out^-H L_out^H = I); only its lower triangle is read (no symmetrisation)
+        A = Mt @ Li_in.conj().T
+        N = L_out.conj().T @ A
+        GN = Li_in @ (Gt @ A)
+        H = N.conj().T @ N + 1j * (GN - GN.conj().T)
         if not np.all(np.isfinite(H)):
             return np.inf, np.zeros(self.n)
         if self._ill_conditioned(L_in, Li_in, L_out, Li_out):
@@ -543,42 +561,39 @@ class _UpperSolver:
         w = w[act] / lam_ref
         # the gradient is low-rank (a = number of active eigenvalues, often 1-3):
         # dD_out = Y diag(w) Y^H, dD_in = -V diag(w lam) V^H, dG = j-part of Y diag(w) V^H, and
-        # d/dL of trace(dD L L^H) = 2 dD L; only the entries of (dD L) at the parameters' positions
-        # are formed, as row-times-column sums of the thin factors
+        # d/dL of trace(dD L L^H) = 2 dD L; the entries of (dD L) at the parameters' positions are
+        # read from dense rank-2a products (flat gathers)
         V = Li_in.conj().T @ U[:, act]
         Y = Mt @ V
         Yw = Y * w
         Vn = V * (-w * lam[act])
         g = np.zeros(self.n)
-        rs = lambda A, B: (A * B).sum(axis=1)       # row-wise sums of products (a is small)
         if self.square:
-            C = np.concatenate([Vn, Yw], axis=1)                          # (n, 2a)
-            Et = L_in.T @ np.concatenate([V, Y], axis=1).conj()           # (n, 2a) = (dD L)^T factor
-            g[self.dg_p] = 2.0 * rs(C[self.dg_in], Et[self.dg_in]).real * L_in[self.dg_in, self.dg_in].real
+            C = np.concatenate([Vn, Yw], axis=1)                                   # (n, 2a)
+            F = (C @ (L_in.T @ np.concatenate([V, Y], axis=1).conj()).T).ravel()   # dD L, (n, n)
+            Lf = L_in.ravel()
+            g[self.dg_p] = 2.0 * F[self.f_dg_in].real * Lf[self.f_dg_in].real
             if self.full_p.size:
-                np.add.at(g, self.full_in_p, 2.0 * rs(C[self.full_in], Et[self.full_in]).real
-                          * L_in[self.full_in, self.full_in].real)
-            go = 2.0 * rs(C[self.off_in_r], Et[self.off_in_c])
+                np.add.at(g, self.full_in_p, 2.0 * F[self.f_full_in].real * Lf[self.f_full_in].real)
+            go = 2.0 * F[self.f_off_in]
         else:
-            Ei = L_in.T @ V.conj()
-            Eo = L_out.T @ Y.conj()
-            g[self.dg_p] = 2.0 * (rs(Vn[self.dg_in], Ei[self.dg_in]).real * L_in[self.dg_in, self.dg_in].real
-                                  + rs(Yw[self.dg_out], Eo[self.dg_out]).real * L_out[self.dg_out, self.dg_out].real)
+            Fi = (Vn @ (L_in.T @ V.conj()).T).ravel()
+            Fo = (Yw @ (L_out.T @ Y.conj()).T).ravel()
+            Lfi, Lfo = L_in.ravel(), L_out.ravel()
+            g[self.dg_p] = 2.0 * (Fi[self.f_dg_in].real * Lfi[self.f_dg_in].real
+                                  + Fo[self.f_dg_out].real * Lfo[self.f_dg_out].real)
             if self.full_p.size:
-                np.add.at(g, self.full_in_p, 2.0 * rs(Vn[self.full_in], Ei[self.full_in]).real
-                          * L_in[self.full_in, self.full_in].real)
-                np.add.at(g, self.full_out_p, 2.0 * rs(Yw[self.full_out], Eo[self.full_out]).real
-                          * L_out[self.full_out, self.full_out].real)
-            go = 2.0 * (rs(Vn[self.off_in_r], Ei[self.off_in_c]) + rs(Yw[self.off_out_r], Eo[self.off_out_c]))
+                np.add.at(g, self.full_in_p, 2.0 * Fi[self.f_full_in].real * Lfi[self.f_full_in].real)
+                np.add.at(g, self.full_out_p, 2.0 * Fo[self.f_full_out].real * Lfo[self.f_full_out].real)
+            go = 2.0 * (Fi[self.f_off_in] + Fo[self.f_off_out])
         g[self.off_p] = go.real
         g[self.off_p + 1] = go.imag
-        # P = Yw V^H (n_out x n_in) at the G positions
-        Vc = V.conj()
-        g[self.g_p] = -2.0 * rs(Yw[self.g_out], Vc[self.g_in]).imag
-        s1 = rs(Yw[self.go_bo], Vc[self.go_ai])
-        s2 = rs(Yw[self.go_ao], Vc[self.go_bi])
-        g[self.go_p] = -2.0 * (s1 + s2).imag
-        g[self.go_p + 1] = -2.0 * (s1 - s2).real
+        if self.g_p.size:
+            P = (Yw @ V.conj().T).ravel()                  # Y diag(w) V^H, (n_out, n_in)
+            g[self.g_p] = -2.0 * P[self.f_g].imag
+            s1, s2 = P[self.f_s1], P[self.f_s2]
+            g[self.go_p] = -2.0 * (s1 + s2).imag
+            g[self.go_p + 1] = -2.0 * (s1 - s2).real
         return f, g
 
     _COND_MAX = 1e5
@@ -919,8 +934,13 @@ class _LowerSolver:
 
     # -- power iteration ----------------------------------------------------------------------
 
-    def power(self, M: np.ndarray, b0: np.ndarray, w0: np.ndarray, iters: int = 80) -> list:
-        """Mixed power iteration; returns the block values of ``Q`` at the end."""
+    def power(self, M: np.ndarray, b0: np.ndarray, w0: np.ndarray, iters: int = 30) -> list:
+        """Mixed power iteration; returns the block values of ``Q`` at the end.
+
+        ``iters = 30``: with real blocks the iteration seldom meets its 1e-12 test (it cycles);
+        on the VEGA loops at the 9 points (936 frequencies) 30 iterations instead of 80 left
+        every peak lower bound equal or higher and changed the lower bound at 3 frequencies
+        off-peak (-23 %, -0.06 %, +770 %), for 10-20 % less time (measured 2026-12-15)."""
         S = self.S
         tiny = 1e-300
         b = b0 / max(_norm(b0), tiny)
