@@ -21,6 +21,10 @@ Run as a script (the peer needs the ``bench`` extra: ``pip install -e ".[bench]"
    at its final beta are re-checked with :func:`synthesis.verify_upper`, so both bounds are held
    to the same certificate.
 3. The same on a half-size random stand-in LFT at more frequencies, for gap statistics.
+4. ``--sweep-check``: at every frequency of the main sweep, the single-frequency cold upper bound
+   (the peer column's ``mussv`` run: second pass included) against the sweep's warm-started one:
+   how far the sweep's certified bound stands above what ``mussv`` reaches there with a fresh
+   start (the convergence of the sweep off the peak; the peak is refined by the second pass).
 
 ``--problem standin`` runs the VEGA-size random stand-in used before the VEGA LFT existed: 14
 repeated real scalars (6, 5, 5, 4, 4, 4, 3, 3, 3, 3, 2, 2, 2, 2 repetitions) and two repeated
@@ -235,6 +239,21 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
     return res
 
 
+def sweep_check(H, omega, blk, res, label: str):
+    """The sweep's upper bound against a cold single-frequency run at each frequency."""
+    print(f"\n== {label}: sweep against a cold single-frequency mussv at each of {len(omega)} frequencies ==")
+    t0 = time.perf_counter()
+    cold = np.array([mussv(H[k], blk, lower=False, progress=False).upper[0] for k in range(len(omega))])
+    t = time.perf_counter() - t0
+    d = 100 * (res.upper / cold - 1)
+    ku = int(np.argmax(res.upper))
+    print(f"time {t:.1f} s; sweep / cold - 1 [%]: median {np.median(d):+.3f}, min {d.min():+.3f}, max {d.max():+.2f} "
+          f"(at {omega[int(np.argmax(d))]:.4g} rad/s); above +1 % at {int((d > 1).sum())}, above +5 % at "
+          f"{int((d > 5).sum())} of {len(omega)} frequencies; at the sweep's peak {d[ku]:+.3f} %; "
+          f"peaks: sweep {res.upper.max():.5f}, cold {cold.max():.5f}")
+    return cold
+
+
 def peer_compare(H, omega, blk, idx, rtol: float, label: str, sweep_upper=None):
     print(f"\n== {label}: the same D-G bound as an LMI (cvxpy + Clarabel, bisection to rtol {rtol:g}) ==")
     print(" omega [rad/s]   mussv upper  cold time   LMI upper  peer time  solves  gap [%]  ratio  peer cert."
@@ -290,6 +309,8 @@ def main(argv=None):
     ap.add_argument("--peer-rtol", type=float, default=1e-3)
     ap.add_argument("--against", metavar="REV", help="also time synthesis/mu.py of git revision REV, "
                     "interleaved, on the main problem's sweep (the code before a change)")
+    ap.add_argument("--sweep-check", action="store_true",
+                    help="compare the sweep with a cold single-frequency run at every frequency (~30 s more)")
     ap.add_argument("--local-search", choices=["peak", "everywhere", "off"], default="peak",
                     help="mussv's local_search mode for the sweeps (default: its default, 'peak')")
     args = ap.parse_args(argv)
@@ -311,6 +332,8 @@ def main(argv=None):
           f"{[b.rows for b in S.blocks if b.kind != 'real']}; {len(omega)} frequencies")
     H = P if isinstance(P, np.ndarray) else freq_resp_matrices(*ss_matrices(P), omega)
     res = sweep(H, blk, omega, args.rounds, label, args.local_search, args.against)
+    if args.sweep_check:
+        sweep_check(H, omega, blk, res, label)
     if args.peer_freqs > 0:
         ku = int(np.argmax(res.upper))
         others = [int(k) for k in np.linspace(10, len(omega) - 10, max(args.peer_freqs - 1, 0))]
