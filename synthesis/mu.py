@@ -934,13 +934,16 @@ class _LowerSolver:
 
     # -- power iteration ----------------------------------------------------------------------
 
-    def power(self, M: np.ndarray, b0: np.ndarray, w0: np.ndarray, iters: int = 30) -> list:
+    def power(self, M: np.ndarray, b0: np.ndarray, w0: np.ndarray, iters: int = 80, check_at: int = 30) -> list:
         """Mixed power iteration; returns the block values of ``Q`` at the end.
 
-        ``iters = 30``: with real blocks the iteration seldom meets its 1e-12 test (it cycles);
-        on the VEGA loops at the 9 points (936 frequencies) 30 iterations instead of 80 left
-        every peak lower bound equal or higher and changed the lower bound at 3 frequencies
-        off-peak (-23 %, -0.06 %, +770 %), for 10-20 % less time (measured 2026-12-15)."""
+        With real blocks the iteration seldom meets its 1e-12 test (it cycles), so it runs to
+        ``iters``; it stops at ``check_at`` already if ``M Q`` has a real eigenvalue there (an
+        exact candidate for :meth:`from_Q`). Measured 2026-12-15: on the VEGA loops at the 9
+        points (936 frequencies) stopping at 30 left every peak lower bound equal or higher and
+        changed 3 off-peak lower bounds (-23 %, -0.06 %, +770 %), 10-20 % less time; on the
+        half-size random stand-in of ``bench_mu`` a plain stop at 30 lost the lower bound at 47 of
+        100 frequencies, which the check keeps."""
         S = self.S
         tiny = 1e-300
         b = b0 / max(_norm(b0), tiny)
@@ -948,7 +951,7 @@ class _LowerSolver:
         q = np.zeros(self.nb)
         phi = np.ones(self.nb, complex)
         a = M @ b
-        for _ in range(iters):
+        for it in range(iters):
             a = M @ b
             na = _norm(a)
             if na < tiny:
@@ -984,9 +987,18 @@ class _LowerSolver:
             b_new /= nb_
             done = _norm(b_new - b) < 1e-12
             b = b_new
-            if done:
+            if done or (it + 1 == check_at < iters and self._real_eigenvalue(M, self.assemble_Q(q, phi, a, w))):
                 break
         return self.assemble_Q(q, phi, a, w)
+
+    def _real_eigenvalue(self, M: np.ndarray, Qvals: list) -> bool:
+        """Does ``M Q`` have a real eigenvalue that :meth:`from_Q` would take (any eigenvalue
+        when the structure has no real block)?"""
+        if not self.real.any():
+            return True
+        lam = np.linalg.eigvals(M @ self.S.assemble(Qvals))
+        mag = np.abs(lam)
+        return bool(lam.size and np.any((np.abs(lam.imag) <= 1e-10 * mag) & (mag > 1e-14 * mag.max())))
 
     def from_Q(self, M: np.ndarray, Qvals: list, method: str) -> tuple[_Candidate | None, _Candidate | None]:
         """Eigenvalues of ``M Q``: an exact candidate ``Delta = Q / lambda`` (``lambda`` real if
@@ -1414,6 +1426,14 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     grid is fastest. The lower bound is a local optimum; the upper bound is the D-G bound,
     which is exact for one complex full block, one repeated complex scalar, rank-one ``M``
     and some other cases, and conservative in general.
+
+    Off the peak the sweep's upper bounds are certified but not always converged: where the
+    optimal scalings change fast along the grid, the warm-started optimisation can stall above
+    the D-G optimum that a fresh start at that frequency reaches with the second pass's budget
+    (VEGA loop at 60 s: above it by more than 1 % at 28 of 104 frequencies, by up to 66 % at
+    2 rad/s, median +0.08 %; measured with ``benchmarks/bench_mu.py --sweep-check``). The peak,
+    which robust stability reads, gets the second pass (there the two agree). For converged
+    bounds at every frequency, call ``mussv`` at each frequency alone (about 4x the time).
     """
     from threadpoolctl import threadpool_limits
 
