@@ -1,0 +1,26 @@
+"""Q2: calibrate_point at t with CAL_CANDIDATES + (one paper-fixed scalar weight), target = the CLI's baseline gains.
+usage: q2_cal.py START T EXTRA...   START = stored (the bundled weights.json point, the CLI's stall) | guidelines
+EXTRA = none | W_psic | W_w | w_psi | h_psi_db | w_u"""
+import sys, time, json, numpy as np, vegasim
+from vegasim.tune_cli import _baseline
+from vegasim import design as D
+m = vegasim.load_mission("vv05-like")
+bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
+W = D.load_weights("results/tune/legacy/weights.json")
+start, t = sys.argv[1], float(sys.argv[2])
+paper = D.DesignWeights.for_mission(m)
+for extra in sys.argv[3:]:
+    cand = D.CAL_CANDIDATES + (() if extra == "none" else (extra,))
+    w0 = W[t] if start == "stored" else None
+    t0 = time.perf_counter()
+    c = D.calibrate_point(m, t, Kb_all[t], weights0=w0, candidates=cand)   # CLI defaults: starts=5, seed=0, filters baseline
+    dt = time.perf_counter() - t0
+    val = D._param_value(m, t, c.weights, extra) if extra != "none" else float("nan")
+    ref = D._param_value(m, t, paper, extra) if extra != "none" else float("nan")
+    rec = dict(t=t, start=start, extra=extra, max_rel_error_pct=100 * c.max_rel_error,
+               rel_error_pct=[round(100 * x, 3) for x in c.rel_error], extra_value=val, paper_value=ref,
+               params=list(c.params), tunings=c.n_tunings, wall_s=round(dt, 1), gamma=c.gamma,
+               weights=c.weights.to_dict(), history=[{k: v for k, v in h.items()} for h in c.history])
+    print(json.dumps(rec), flush=True)
+    with open("results/_scratch/q2_results.jsonl", "a") as f:
+        f.write(json.dumps(rec) + "\n")
