@@ -24,7 +24,8 @@ Upper bound (Fan, Tits & Doyle 1991; Young, Newlin & Doyle 1995)
     a fixed base) and ``G``; the best exact eigenvalue met is kept. The start is Osborne
     balancing (one factor per channel) or, along a frequency grid, the previous frequency's
     point and BFGS matrix, with a cold probe against a stalled warm state (abandoned early when
-    clearly losing); if the better run's scalings fail the certificate check, the other run's
+    clearly losing) and, after the sweep, a backward pass from each upper neighbour's state; if
+    the better run's scalings fail the certificate check, the other run's
     are taken and the grid goes on from them. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
     optimal ``D`` of LFT-like problems is nearly singular, ``cond(D) ~ 1e6``, and the
     first-order BFGS was both simpler and faster to 0.5 %.) Every returned ``upper`` is
@@ -736,6 +737,27 @@ class _UpperSolver:
         r = self._run(M, state.base, Mt, state.x, state.Hinv, lam0, tol, max_eval)
         return self._finish(M, *r[1:5])
 
+    #: evaluations after which a run from a neighbour's state gives up unless it already beats the
+    #: bound in hand (VEGA loop at 60 s: giving up after 5, 10, 20 evaluations cost 15.5, 19.5 and
+    #: 28 % more evaluations than no backward pass, and left 18 frequencies more than 1 % above a cold
+    #: single-frequency run in each case, against 30 without the pass; the largest excess was 11.5,
+    #: 11.5 and 7 %, against 66 %)
+    NEIGHBOUR_GIVE_UP = 10
+
+    def from_neighbour(self, M: np.ndarray, state: "_Warm", tol: float, max_eval: int, beat: float):
+        """A warm run at ``M`` from another frequency's ``state`` (as :meth:`solve`'s warm run, no
+        cold probe), abandoned if after :attr:`NEIGHBOUR_GIVE_UP` evaluations its ``lambda`` is not
+        below ``beat``. Returns ``(lambda_max, scalings, v, warm)``, or None when abandoned."""
+        Mt = self.transformed(M, state.base)
+        lam0 = self.lam_max(state.x, Mt)[0]
+        Hinv = state.Hinv
+        if Hinv is not None and state.lam_ref > 0 and lam0 > 0:
+            Hinv = Hinv * (lam0 / state.lam_ref)
+        r = self._run(M, state.base, Mt, state.x, Hinv, lam0, tol, max_eval, abandon=((self.NEIGHBOUR_GIVE_UP, beat),))
+        if r[0] >= beat:
+            return None
+        return self._finish(M, *r[1:5])
+
     def _run(self, M, base, Mt, x0, Hinv, lam0, tol, budget, abandon=()):
         """BFGS from one start, re-centring when the optimum lies far from the base. Returns
         ``(lambda_best, base, Mt, x_best, warm, evaluations)``. ``abandon``: pairs
@@ -1360,7 +1382,7 @@ def _certify(us: _UpperSolver, M: np.ndarray, lam: float, sc: _Scalings, nM: flo
 
 def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eval: int = 200,
           lower: bool = True, local_search: bool | str = "peak", refine: int = 3, random_starts: int = 3,
-          seed: int = 0, progress: bool | None = None) -> MuResult:
+          seed: int = 0, progress: bool | None = None, repair: bool = True) -> MuResult:
     """Structured singular value bounds with repeated real scalars (MATLAB ``mussv``).
 
     Parameters
@@ -1409,6 +1431,15 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     progress : bool, optional
         tqdm progress bar over frequencies (default: on for 20 or more frequencies on a
         terminal).
+    repair : bool
+        After the sweep, a backward pass: each frequency's upper-bound optimisation is run again
+        from its upper neighbour's final state, given up after
+        :attr:`_UpperSolver.NEIGHBOUR_GIVE_UP` evaluations unless it already beats the bound in
+        hand; a smaller certified bound is kept. The sweep's warm chain can stall where the
+        optimal scalings change fast along the grid and recover further on; walking back from
+        there follows the better branch (VEGA loop at 60 s: frequencies more than 1 % above a
+        cold single-frequency run 30 -> 18 of 104, the largest excess 66 -> 11.5 %, for about
+        20 % more evaluations). ``False`` for the plain forward sweep.
 
     Returns
     -------
@@ -1429,11 +1460,12 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
 
     Off the peak the sweep's upper bounds are certified but not always converged: where the
     optimal scalings change fast along the grid, the warm-started optimisation can stall above
-    the D-G optimum that a fresh start at that frequency reaches with the second pass's budget
-    (VEGA loop at 60 s: above it by more than 1 % at 28 of 104 frequencies, by up to 66 % at
-    2 rad/s, median +0.08 %; measured with ``benchmarks/bench_mu.py --sweep-check``). The peak,
-    which robust stability reads, gets the second pass (there the two agree). For converged
-    bounds at every frequency, call ``mussv`` at each frequency alone (about 4x the time).
+    the D-G optimum that a fresh start at that frequency reaches with the second pass's budget;
+    the backward pass (``repair``) recovers much of it (VEGA loop at 60 s, measured with
+    ``benchmarks/bench_mu.py --sweep-check``: without it 28 of 104 frequencies above by more
+    than 1 %, up to 66 % at 2 rad/s; see ``repair`` for the figures with it). The peak, which
+    robust stability reads, gets the second pass (there the two agree). For converged bounds at
+    every frequency, call ``mussv`` at each frequency alone (about 4x the time).
     """
     from threadpoolctl import threadpool_limits
 
@@ -1577,6 +1609,17 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k],
                                                           enough=upper[k] / (1 + tol))))
 
+        if repair:
+            # the backward pass: each frequency tried from its upper neighbour's state (the
+            # sweep's warm chain can stall where the optimal scalings change fast along the grid,
+            # and recover further on: a walk back from there follows the better branch)
+            for k in range(nw - 2, -1, -1):
+                if states[k + 1] is None or states[k] is None or upper[k] <= 0:
+                    continue
+                r = us.from_neighbour(H[k], states[k + 1], tol, int(max_eval), upper[k] ** 2)
+                if r is not None and np.sqrt(max(r[0], 0.0)) < upper[k] and \
+                        keep_upper(k, r[0], r[1], r[2], float(np.linalg.norm(H[k], 2))):
+                    states[k] = r[3]
         if search == "peak":
             peak_searches()
             # the upper bound's peak: refine the frequency of the largest upper bound until that

@@ -433,3 +433,29 @@ def test_bad_matrices():
         mussv(np.ones(3), [[3, 0]])
     with pytest.raises(ValueError, match=r"local_search must be 'peak', 'everywhere', 'off' or a bool"):
         mussv(np.ones((3, 3)), [[3, 0]], local_search="all")
+
+
+def test_backward_pass_only_lowers_certified_bounds():
+    # the backward pass (repair) reruns each frequency from its upper neighbour's state and keeps
+    # a bound only if smaller and certified: with the second pass off (refine=0) the forward sweep
+    # is the same with and without it, so the bounds can only go down, each one certified
+    # (re-checked here); a lightly damped 4-mode stack whose optimal scalings move along the grid
+    rng = np.random.default_rng(7)
+    blk = [[-3, 0], [-2, 0], [-1, 0], [1, 1], [2, 0]]
+    S = BlockStructure.from_blk(blk)
+    wn = np.array([0.5, 2.0, 7.0, 20.0])
+    A = np.zeros((8, 8))
+    for i, (w_, z_) in enumerate(zip(wn, [0.02, 0.05, 0.01, 0.1])):
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = [[0.0, 1.0], [-w_ ** 2, -2 * z_ * w_]]
+    B = rng.standard_normal((8, S.n_in))
+    C = rng.standard_normal((S.n_out, 8)) * 0.3
+    D = 0.2 * rng.standard_normal((S.n_out, S.n_in))
+    omega = np.logspace(-1, 1.6, 40)
+    P = control.ss(A, B, C, D)
+    plain = mussv(P, blk, omega, lower=False, refine=0, repair=False)
+    rep = mussv(P, blk, omega, lower=False, refine=0, repair=True)
+    assert np.all(rep.upper <= plain.upper)
+    assert np.all(rep.certificate == "DG")
+    H = np.array([C @ np.linalg.solve(1j * w_ * np.eye(8) - A, B) + D for w_ in omega])
+    for k in range(omega.size):
+        _check_upper_independently(H[k], S, rep.upper[k], rep.D_out[k], rep.D_in[k], rep.G[k])
