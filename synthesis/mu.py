@@ -739,9 +739,10 @@ class _UpperSolver:
 
     #: evaluations after which a run from a neighbour's state gives up unless it already beats the
     #: bound in hand (VEGA loop at 60 s: giving up after 5, 10, 20 evaluations cost 15.5, 19.5 and
-    #: 28 % more evaluations than no backward pass, and left 18 frequencies more than 1 % above a cold
-    #: single-frequency run in each case, against 30 without the pass; the largest excess was 11.5,
-    #: 11.5 and 7 %, against 66 %)
+    #: 28 % more evaluations than no backward pass, and left 18 frequencies more than 1 % above a
+    #: high-effort single-frequency run (tol 3e-4, 1500 evaluations) in each case, against 30
+    #: without the pass; the largest excess was 11.5, 11.5 and 7 %, against 66 %; at 50 s 17-20
+    #: against 34, 10-12 % against 74 %)
     NEIGHBOUR_GIVE_UP = 10
 
     def from_neighbour(self, M: np.ndarray, state: "_Warm", tol: float, max_eval: int, beat: float):
@@ -1437,9 +1438,10 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         :attr:`_UpperSolver.NEIGHBOUR_GIVE_UP` evaluations unless it already beats the bound in
         hand; a smaller certified bound is kept. The sweep's warm chain can stall where the
         optimal scalings change fast along the grid and recover further on; walking back from
-        there follows the better branch (VEGA loop at 60 s: frequencies more than 1 % above a
-        cold single-frequency run 30 -> 18 of 104, the largest excess 66 -> 11.5 %, for about
-        20 % more evaluations). ``False`` for the plain forward sweep.
+        there follows the better branch (VEGA loop at 60 s, ``bench_mu.py --sweep-check``:
+        frequencies more than 1 % above a cold single-frequency run 28 -> 16 of 104, the largest
+        excess 66 -> 11.5 %, for about 20 % more evaluations). ``False`` for the plain forward
+        sweep.
 
     Returns
     -------
