@@ -24,9 +24,9 @@ Upper bound (Fan, Tits & Doyle 1991; Young, Newlin & Doyle 1995)
     a fixed base) and ``G``; the best exact eigenvalue met is kept. The start is Osborne
     balancing (one factor per channel) or, along a frequency grid, the previous frequency's
     point and BFGS matrix, with a cold probe against a stalled warm state (abandoned early when
-    clearly losing) and, after the sweep, a backward pass from each upper neighbour's state; if
-    the better run's scalings fail the certificate check, the other run's
-    are taken and the grid goes on from them. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
+    clearly losing); if the better run's scalings fail the certificate check, the other run's
+    are taken and the grid goes on from them. After the sweep, a backward pass reruns each
+    frequency from its upper neighbour's state (``repair``). (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
     optimal ``D`` of LFT-like problems is nearly singular, ``cond(D) ~ 1e6``, and the
     first-order BFGS was both simpler and faster to 0.5 %.) Every returned ``upper`` is
     certified: ``X`` is formed in the original coordinates and its smallest eigenvalue must
@@ -710,11 +710,7 @@ class _UpperSolver:
         if warm is None or self.n == 0:
             return out(self._run(M, cold, Mt_c, x_c, None, lam_c, tol, int(max_eval),
                                  abandon=() if beat is None else _abandon_rule(beat)))
-        Mt_w = self.transformed(M, warm.base)
-        lam_w = self.lam_max(warm.x, Mt_w)[0]
-        Hinv = warm.Hinv
-        if Hinv is not None and warm.lam_ref > 0 and lam_w > 0:
-            Hinv = Hinv * (lam_w / warm.lam_ref)      # the objective is scaled by 1 / lam_ref
+        Mt_w, lam_w, Hinv = self._carried(M, warm)
         rw = self._run(M, warm.base, Mt_w, warm.x, Hinv, lam_w, tol, int(max_eval))
         if rw[0] <= 0.0:
             return out(rw)
@@ -737,23 +733,27 @@ class _UpperSolver:
         r = self._run(M, state.base, Mt, state.x, state.Hinv, lam0, tol, max_eval)
         return self._finish(M, *r[1:5])
 
-    #: evaluations after which a run from a neighbour's state gives up unless it already beats the
-    #: bound in hand (VEGA loop at 60 s: giving up after 5, 10, 20 evaluations cost 15.5, 19.5 and
-    #: 28 % more evaluations than no backward pass, and left 18 frequencies more than 1 % above a
-    #: high-effort single-frequency run (tol 3e-4, 1500 evaluations) in each case, against 30
-    #: without the pass; the largest excess was 11.5, 11.5 and 7 %, against 66 %; at 50 s 17-20
-    #: against 34, 10-12 % against 74 %)
-    NEIGHBOUR_GIVE_UP = 10
-
-    def from_neighbour(self, M: np.ndarray, state: "_Warm", tol: float, max_eval: int, beat: float):
-        """A warm run at ``M`` from another frequency's ``state`` (as :meth:`solve`'s warm run, no
-        cold probe), abandoned if after :attr:`NEIGHBOUR_GIVE_UP` evaluations its ``lambda`` is not
-        below ``beat``. Returns ``(lambda_max, scalings, v, warm)``, or None when abandoned."""
+    def _carried(self, M: np.ndarray, state: "_Warm"):
+        """``(Mt, lambda, Hinv)`` of another frequency's ``state`` at ``M``: its inverse Hessian
+        rescaled (the objective is scaled by ``1 / lam_ref``)."""
         Mt = self.transformed(M, state.base)
         lam0 = self.lam_max(state.x, Mt)[0]
         Hinv = state.Hinv
         if Hinv is not None and state.lam_ref > 0 and lam0 > 0:
             Hinv = Hinv * (lam0 / state.lam_ref)
+        return Mt, lam0, Hinv
+
+    #: evaluations after which a run from a neighbour's state gives up unless it already beats the
+    #: bound in hand (a warm start that will win is below it by then; measured effect of the pass:
+    #: ``benchmarks/bench_mu.py --sweep-check`` with and without ``--no-repair``)
+    NEIGHBOUR_GIVE_UP = 10
+
+    def from_neighbour(self, M: np.ndarray, state: "_Warm", tol: float, max_eval: int, beat: float):
+        """A warm run at ``M`` from another frequency's ``state`` (as :meth:`solve`'s warm run, no
+        cold probe), abandoned if after :attr:`NEIGHBOUR_GIVE_UP` evaluations its ``lambda`` is not
+        below ``beat``. Returns ``(lambda_max, scalings, v, warm)``, or None if it ends (abandoned
+        or not) without beating ``beat``."""
+        Mt, lam0, Hinv = self._carried(M, state)
         r = self._run(M, state.base, Mt, state.x, Hinv, lam0, tol, max_eval, abandon=((self.NEIGHBOUR_GIVE_UP, beat),))
         if r[0] >= beat:
             return None
@@ -960,13 +960,15 @@ class _LowerSolver:
     def power(self, M: np.ndarray, b0: np.ndarray, w0: np.ndarray, iters: int = 80, check_at: int = 30) -> list:
         """Mixed power iteration; returns the block values of ``Q`` at the end.
 
-        With real blocks the iteration seldom meets its 1e-12 test (it cycles), so it runs to
+        The iteration seldom meets its 1e-12 test (with real blocks it cycles), so it runs to
         ``iters``; it stops at ``check_at`` already if ``M Q`` has a real eigenvalue there (an
-        exact candidate for :meth:`from_Q`). Measured 2026-12-15: on the VEGA loops at the 9
-        points (936 frequencies) stopping at 30 left every peak lower bound equal or higher and
-        changed 3 off-peak lower bounds (-23 %, -0.06 %, +770 %), 10-20 % less time; on the
-        half-size random stand-in of ``bench_mu`` a plain stop at 30 lost the lower bound at 47 of
-        100 frequencies, which the check keeps."""
+        exact candidate for :meth:`from_Q`; with no real block any eigenvalue is, so such
+        structures always stop at ``check_at``). Measured 2026-12-15: on the VEGA loops at the 9
+        points (936 frequencies) a plain stop at 30 left every peak lower bound equal or higher
+        and changed 3 off-peak lower bounds (-23 %, -0.06 %, +770 %), 10-20 % less time, and this
+        rule gave the same ``vega mu`` results as the plain stop; on the half-size random stand-in
+        of ``bench_mu`` the plain stop lost the lower bound at 47 of 100 frequencies, which the
+        check keeps."""
         S = self.S
         tiny = 1e-300
         b = b0 / max(_norm(b0), tiny)
@@ -1434,14 +1436,16 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         terminal).
     repair : bool
         After the sweep, a backward pass: each frequency's upper-bound optimisation is run again
-        from its upper neighbour's final state, given up after
-        :attr:`_UpperSolver.NEIGHBOUR_GIVE_UP` evaluations unless it already beats the bound in
-        hand; a smaller certified bound is kept. The sweep's warm chain can stall where the
-        optimal scalings change fast along the grid and recover further on; walking back from
-        there follows the better branch (VEGA loop at 60 s, ``bench_mu.py --sweep-check``:
-        frequencies more than 1 % above a cold single-frequency run 28 -> 16 of 104, the largest
-        excess 66 -> 11.5 %, for about 20 % more evaluations). ``False`` for the plain forward
-        sweep.
+        from its upper neighbour's final state, given up after 10 evaluations unless it already
+        beats the bound in hand; a smaller bound is kept if its D-G certificate holds. The
+        sweep's warm chain can stall where the optimal scalings change fast along the grid and
+        recover further on; walking back from there follows the better branch (VEGA loop at
+        60 s, ``bench_mu.py --sweep-check``: frequencies more than 1 % above a cold
+        single-frequency run 28 -> 16 of 104, the largest excess 66 -> 11.5 %, for 10-30 % more
+        time). ``False`` for the plain forward sweep. Off the peak a tighter upper bound can
+        leave a frequency without a local search (``local_search='peak'`` searches only where
+        the upper bound exceeds the peak lower bound found so far), so its lower bound may be
+        lower than without the pass; the peak lower bound is not affected.
 
     Returns
     -------
@@ -1466,8 +1470,9 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     the backward pass (``repair``) recovers much of it (VEGA loop at 60 s, measured with
     ``benchmarks/bench_mu.py --sweep-check``: without it 28 of 104 frequencies above by more
     than 1 %, up to 66 % at 2 rad/s; see ``repair`` for the figures with it). The peak, which
-    robust stability reads, gets the second pass (there the two agree). For converged bounds at
-    every frequency, call ``mussv`` at each frequency alone (about 4x the time).
+    robust stability reads, gets the second pass (there the two agree). ``mussv`` at each
+    frequency alone (about 4x the time) is a second opinion, not the optimum either: the sweep
+    is below it at a few frequencies (by up to 7 % on the VEGA loop).
     """
     from threadpoolctl import threadpool_limits
 
@@ -1565,10 +1570,11 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         # upper-bound optimisation goes on (2 max_eval more, tol / 3) and the lower bound gets
         # random starts and the neighbours' worst cases
 
-        def keep_upper(k, lam, sc, v, nM) -> bool:
-            """Certify a refined upper bound at ``k`` and keep it if it is smaller."""
+        def keep_upper(k, lam, sc, v, nM, dg_only: bool = False) -> bool:
+            """Certify a refined upper bound at ``k`` and keep it if it is smaller (and, with
+            ``dg_only``, if its D-G certificate holds, not a fallback's)."""
             cand = _certify(us, H[k], lam, sc, nM)
-            if cand[0] >= upper[k]:
+            if cand[0] >= upper[k] or (dg_only and cand[4] != "DG"):
                 return False
             upper[k], D_out[k], D_in[k], G[k], cert[k] = cand
             vecs[k], frames[k] = v, _Frame.of(us, H[k], osb[k], v)
@@ -1620,7 +1626,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                     continue
                 r = us.from_neighbour(H[k], states[k + 1], tol, int(max_eval), upper[k] ** 2)
                 if r is not None and np.sqrt(max(r[0], 0.0)) < upper[k] and \
-                        keep_upper(k, r[0], r[1], r[2], float(np.linalg.norm(H[k], 2))):
+                        keep_upper(k, r[0], r[1], r[2], float(np.linalg.norm(H[k], 2)), dg_only=True):
                     states[k] = r[3]
         if search == "peak":
             peak_searches()

@@ -452,9 +452,14 @@ def test_backward_pass_only_lowers_certified_bounds():
     D = 0.2 * rng.standard_normal((S.n_out, S.n_in))
     omega = np.logspace(-1, 1.6, 40)
     P = control.ss(A, B, C, D)
-    plain = mussv(P, blk, omega, lower=False, refine=0, repair=False)
-    rep = mussv(P, blk, omega, lower=False, refine=0, repair=True)
+    # max_eval=30: a short budget leaves the forward chain short of converged, so the pass has
+    # something to recover (measured: 5 frequencies lowered by more than 1 %, up to 9.6 %; with the
+    # default budget it lowers one by 0.04 %, too little to tell a pass that does nothing)
+    plain = mussv(P, blk, omega, lower=False, refine=0, repair=False, max_eval=30)
+    rep = mussv(P, blk, omega, lower=False, refine=0, repair=True, max_eval=30)
+    # exact: the forward sweep is the same computation in both calls, the pass only keeps smaller
     assert np.all(rep.upper <= plain.upper)
+    assert np.any(rep.upper < 0.99 * plain.upper)
     assert np.all(rep.certificate == "DG")
     H = np.array([C @ np.linalg.solve(1j * w_ * np.eye(8) - A, B) + D for w_ in omega])
     for k in range(omega.size):
