@@ -9,15 +9,18 @@ Run as a script (the peer needs the ``bench`` extra: ``pip install -e ".[bench]"
    :func:`vegasim.robust.robust_stability_model`: 13 real repeated scalars and the 1 % complex
    regularisation on TVC, 36 channels, on :func:`vegasim.robust.mu_grid` (100 log-spaced points,
    omega = 0 and the lightly damped poles), in ``--rounds`` timing rounds (minimum reported; goal
-   10 s for 100 frequencies), with ``mussv``'s default ``local_search='peak'`` (``--local-search``
-   for the others).
+   10 s for 100 frequencies), with ``mussv``'s defaults: ``local_search='peak'``
+   (``--local-search`` for the others) and the backward pass ``repair=True`` (``--no-repair`` for
+   the plain forward sweep).
 2. **Peer**: at ``--peer-freqs`` frequencies (the peak of the upper bound, then spread over the
    grid), the same D-G upper bound as an LMI solved by cvxpy + Clarabel with bisection on beta
    (``--peer-rtol``, from ``[0, sigma_max(M)]``), timed against ``mussv`` at the same single
    frequency from a cold start (the peer has no warm start), upper bound only
-   (``lower=False``, with the second pass: 600 evaluations at most); reported: the time ratio and the
-   bound gap ``upper / peer - 1`` (goal: 10x faster, no looser than 1 %), and the gap of the
-   sweep's own value at that frequency (warm-started, 200 evaluations off the peak). The peer's scalings
+   (``lower=False``, with the second pass: 200 evaluations, then 400 more from its state and
+   one or two cold restarts of 400: 1400 at most); reported: the time ratio and the bound gap
+   ``upper / peer - 1`` (goal: 10x faster, no looser than 1 %), and the gap of the sweep's own
+   value at that frequency (warm-started: 200 evaluations off the peak, up to 200 more in the
+   backward pass). The peer's scalings
    at its final beta are re-checked with :func:`synthesis.verify_upper`, so both bounds are held
    to the same certificate.
 3. The same on a half-size random stand-in LFT at more frequencies, for gap statistics.
@@ -25,6 +28,7 @@ Run as a script (the peer needs the ``bench`` extra: ``pip install -e ".[bench]"
    (the peer column's ``mussv`` run: second pass included) against the sweep's warm-started one:
    how far the sweep's certified bound stands above what ``mussv`` reaches there with a fresh
    start (the convergence of the sweep off the peak; the peak is refined by the second pass).
+   The cold run is another local result, not the D-G optimum: the sweep can be below it.
 
 ``--problem standin`` runs the VEGA-size random stand-in used before the VEGA LFT existed: 14
 repeated real scalars (6, 5, 5, 4, 4, 4, 3, 3, 3, 3, 2, 2, 2, 2 repetitions) and two repeated
@@ -202,7 +206,8 @@ def reference_mussv(rev: str):
     return mod.mussv
 
 
-def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", against: str | None = None):
+def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", against: str | None = None,
+          repair: bool = True):
     times = []
     ref_times = []
     ref = reference_mussv(against) if against else None
@@ -216,14 +221,14 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
                 continue
             t0 = time.perf_counter()
             if which == "new":
-                res = mussv(P, blk, omega, progress=False, local_search=local_search)
+                res = mussv(P, blk, omega, progress=False, local_search=local_search, repair=repair)
                 times.append(time.perf_counter() - t0)
             else:
                 res_ref = ref(P, blk, omega, progress=False)
                 ref_times.append(time.perf_counter() - t0)
     k = res.peak_index
     ku = int(np.argmax(res.upper))
-    print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}) ==")
+    print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}, repair={repair}) ==")
     print(f"time {min(times):.2f} s (min of {rounds} rounds: " + ", ".join(f"{t:.2f}" for t in times)
           + f" s); {1e3 * min(times) / len(omega):.0f} ms per frequency")
     if ref is not None:
@@ -241,11 +246,13 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
 
 def sweep_check(H, omega, blk, res, label: str):
     """The sweep's upper bound against a cold single-frequency run at each frequency."""
-    print(f"\n== {label}: sweep against a cold single-frequency mussv at each of {len(omega)} frequencies ==")
+    print(f"\n== {label}: the sweep's upper bound against a cold single-frequency mussv (lower=False, "
+          f"second pass included) at each of {len(omega)} frequencies ==")
     t0 = time.perf_counter()
     cold = np.array([mussv(H[k], blk, lower=False, progress=False).upper[0] for k in range(len(omega))])
     t = time.perf_counter() - t0
-    d = 100 * (res.upper / cold - 1)
+    ok = cold > 0                      # (M = 0 at a frequency: both bounds 0)
+    d = np.where(ok, 100 * (res.upper / np.where(ok, cold, 1.0) - 1), 0.0)
     ku = int(np.argmax(res.upper))
     print(f"time {t:.1f} s; sweep / cold - 1 [%]: median {np.median(d):+.3f}, min {d.min():+.3f}, max {d.max():+.2f} "
           f"(at {omega[int(np.argmax(d))]:.4g} rad/s); above +1 % at {int((d > 1).sum())}, above +5 % at "
@@ -310,7 +317,9 @@ def main(argv=None):
     ap.add_argument("--against", metavar="REV", help="also time synthesis/mu.py of git revision REV, "
                     "interleaved, on the main problem's sweep (the code before a change)")
     ap.add_argument("--sweep-check", action="store_true",
-                    help="compare the sweep with a cold single-frequency run at every frequency (~30 s more)")
+                    help="compare the sweep with a cold single-frequency run at every frequency (~45 s more)")
+    ap.add_argument("--no-repair", action="store_true",
+                    help="sweeps without mussv's backward pass (repair=False)")
     ap.add_argument("--local-search", choices=["peak", "everywhere", "off"], default="peak",
                     help="mussv's local_search mode for the sweeps (default: its default, 'peak')")
     args = ap.parse_args(argv)
@@ -331,7 +340,7 @@ def main(argv=None):
           f"({[b.rows for b in S.blocks if b.kind == 'real']}), complex blocks "
           f"{[b.rows for b in S.blocks if b.kind != 'real']}; {len(omega)} frequencies")
     H = P if isinstance(P, np.ndarray) else freq_resp_matrices(*ss_matrices(P), omega)
-    res = sweep(H, blk, omega, args.rounds, label, args.local_search, args.against)
+    res = sweep(H, blk, omega, args.rounds, label, args.local_search, args.against, not args.no_repair)
     if args.sweep_check:
         sweep_check(H, omega, blk, res, label)
     if args.peer_freqs > 0:
@@ -344,7 +353,7 @@ def main(argv=None):
         w2 = np.logspace(-2, 2, 100)
         print(f"\nhalf-size random stand-in: {S2.n_in} channels")
         H2 = freq_resp_matrices(*ss_matrices(P2), w2)
-        res2 = sweep(H2, blk2, w2, args.rounds, "half-size stand-in", args.local_search)
+        res2 = sweep(H2, blk2, w2, args.rounds, "half-size stand-in", args.local_search, repair=not args.no_repair)
         idx = [int(np.argmax(res2.upper))] + [int(k) for k in np.linspace(5, len(w2) - 5, args.half_peer_freqs - 1)]
         peer_compare(H2, w2, blk2, idx, args.peer_rtol, "half-size stand-in", res2.upper)
 
