@@ -2,6 +2,8 @@
 import sys, numpy as np, pandas as pd, vegasim
 from vegasim.tune_cli import _baseline
 from vegasim import design as D
+import pathlib
+pathlib.Path("results/_scratch").mkdir(parents=True, exist_ok=True)
 m = vegasim.load_mission("vv05-like")
 bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
 W = D.load_weights("results/tune/legacy/weights.json")

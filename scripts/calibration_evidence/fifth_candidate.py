@@ -1,9 +1,11 @@
-"""Q2: calibrate_point at t with CAL_CANDIDATES + (one paper-fixed scalar weight), target = the CLI's baseline gains.
-usage: q2_cal.py START T EXTRA...   START = stored (the bundled weights.json point, the CLI's stall) | guidelines
+"""calibrate_point at t with CAL_CANDIDATES + (one paper-fixed scalar weight), target = the CLI's baseline gains.
+usage: python scripts/calibration_evidence/fifth_candidate.py START T EXTRA...   START = stored (the bundled weights.json point, the CLI's stall) | guidelines
 EXTRA = none | W_psic | W_w | w_psi | h_psi_db | w_u"""
 import sys, time, json, numpy as np, vegasim
 from vegasim.tune_cli import _baseline
 from vegasim import design as D
+import pathlib
+pathlib.Path("results/_scratch").mkdir(parents=True, exist_ok=True)
 m = vegasim.load_mission("vv05-like")
 bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
 W = D.load_weights("results/tune/legacy/weights.json")
@@ -22,5 +24,5 @@ for extra in sys.argv[3:]:
                params=list(c.params), tunings=c.n_tunings, wall_s=round(dt, 1), gamma=c.gamma,
                weights=c.weights.to_dict(), history=[{k: v for k, v in h.items()} for h in c.history])
     print(json.dumps(rec), flush=True)
-    with open("results/_scratch/q2_results.jsonl", "a") as f:
+    with open("results/_scratch/fifth_candidate.jsonl", "a") as f:
         f.write(json.dumps(rec) + "\n")

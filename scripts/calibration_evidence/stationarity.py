@@ -1,10 +1,10 @@
-"""Q3: can the baseline gain vector K_b be a (first-order) H-infinity stationary point of the weighted design
+"""Can the baseline gain vector K_b be a (first-order) H-infinity stationary point of the weighted design
 problem at all?  At K_b (closed loop with given weights), take candidate 'peaks' and their gradients
 g_i = d sigma_i / d log|K| (fixed frequency, envelope theorem).  Gordan: either there is a direction dK with
 g_i . dK < 0 for every i (a common descent direction: K_b is NOT stationary for any positive rescaling of
 those peaks, i.e. for any relative levels the weights could give them), or 0 lies in conv{g_i}.
 Peak sets:  (a) local maxima of sigma_max(omega) of the weighted loop;
-            (b) local maxima of every SISO element |T_rc(omega)| (54 channels): constant diagonal weights can
+            (b) local maxima of every SISO element |T_rc(omega)| of the weighted loop: constant diagonal weights can
                 bring any single element to dominate, so this is the permissive set for the paper's structure.
 """
 import sys, numpy as np, vegasim

@@ -1,0 +1,20 @@
+"""Is K(w) smooth at the stored optimum? tune at w*exp(s) for small s, 2 and 5 starts; per-start gammas."""
+import sys, numpy as np, vegasim
+from vegasim.tune_cli import _baseline
+from vegasim import design as D
+m = vegasim.load_mission("vv05-like")
+bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
+W = D.load_weights("results/tune/legacy/weights.json")
+t = float(sys.argv[1]); Kb = Kb_all[t]; w = W[t]
+for starts in (2, 5, 20):
+    tp = D.tune_point(m, t, w, starts=starts, seed=0)
+    g = sorted([round(float(s.gamma), 5) for s in tp.result.starts]) if hasattr(tp.result.starts[0], "gamma") else None
+    print(f"starts {starts}: err % {np.array2string(100*(tp.K-Kb)/abs(Kb), precision=3)} gamma {tp.gamma:.6f} start gammas {g}")
+for p in sys.argv[2:]:
+    for s in (-0.05, -0.01, -0.002, 0.0, 0.002, 0.01, 0.05):
+        v = D._param_value(m, t, w, p) * np.exp(s)
+        out = []
+        for starts in (2, 5):
+            tp = D.tune_point(m, t, w.replace(**{p: v}), starts=starts, seed=0)
+            out.append(f"[{starts}] {np.array2string(100*(tp.K-Kb)/abs(Kb), precision=2)} g {tp.gamma:.5f}")
+        print(f"{p} x e^{s:+.3f}: " + "  ".join(out))
