@@ -1441,11 +1441,12 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         sweep's warm chain can stall where the optimal scalings change fast along the grid and
         recover further on; walking back from there follows the better branch (VEGA loop at
         60 s, ``bench_mu.py --sweep-check``: frequencies more than 1 % above a cold
-        single-frequency run 28 -> 16 of 104, the largest excess 66 -> 11.5 %, for 10-30 % more
-        time). ``False`` for the plain forward sweep. Off the peak a tighter upper bound can
-        leave a frequency without a local search (``local_search='peak'`` searches only where
-        the upper bound exceeds the peak lower bound found so far), so its lower bound may be
-        lower than without the pass; the peak lower bound is not affected.
+        single-frequency run 28 -> 16 of 104, the largest excess 66 -> 11.5 %, for ~20 % more
+        evaluations and 10-25 % more time). ``False`` for the plain forward sweep. Off the peak
+        a tighter upper bound can leave a frequency without a local search
+        (``local_search='peak'`` searches only where the upper bound exceeds the peak lower
+        bound found so far), so its lower bound may be lower than without the pass; the peak
+        lower bound is not affected.
 
     Returns
     -------
