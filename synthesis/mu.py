@@ -1022,8 +1022,7 @@ class _LowerSolver:
         if not self.real.any():
             return True
         lam = np.linalg.eigvals(M @ self.S.assemble(Qvals))
-        mag = np.abs(lam)
-        return bool(lam.size and np.any((np.abs(lam.imag) <= 1e-10 * mag) & (mag > 1e-14 * mag.max())))
+        return bool(lam.size and _exact_real(lam).any())
 
     def from_Q(self, M: np.ndarray, Qvals: list, method: str) -> tuple[_Candidate | None, _Candidate | None]:
         """Eigenvalues of ``M Q``: an exact candidate ``Delta = Q / lambda`` (``lambda`` real if
@@ -1039,7 +1038,7 @@ class _LowerSolver:
             return None, None
         start = self._scaled(Qvals, lam[k_any], X[:, k_any], method)
         if self.real.any():
-            ok = (np.abs(lam.imag) <= 1e-10 * mag) & (mag > 1e-14 * mag[k_any])
+            ok = _exact_real(lam)
             if not ok.any():
                 return None, start
             k = int(np.argmax(np.where(ok, mag, -1.0)))
@@ -1514,7 +1513,6 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                disable=(True if nw < 20 else None) if progress is None else not progress)
     warm = None
     prev = None
-    vecs = [None] * nw
     states: list = [None] * nw
     frames: list = [None] * nw
     best_c: list = [None] * nw
@@ -1559,7 +1557,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                             chosen = (c2, v, st)
                     break
             (upper[k], D_out[k], D_in[k], G[k], cert[k]), v, warm = chosen
-            vecs[k], states[k], frames[k] = v, warm, _Frame.of(us, Mk, osb[k], v)
+            states[k], frames[k] = warm, _Frame.of(us, Mk, osb[k], v)
             if lower:
                 fr = frames[k]
                 c, starts[k] = _lower_bound(ls, fr.M, fr.nM, fr.v, fr.v_alt, prev, upper[k],
@@ -1578,7 +1576,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             if cand[0] >= upper[k] or (dg_only and cand[4] != "DG"):
                 return False
             upper[k], D_out[k], D_in[k], G[k], cert[k] = cand
-            vecs[k], frames[k] = v, _Frame.of(us, H[k], osb[k], v)
+            frames[k] = _Frame.of(us, H[k], osb[k], v)
             return True
 
         def refine_upper(k):
@@ -1626,8 +1624,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 if states[k + 1] is None or states[k] is None or upper[k] <= 0:
                     continue
                 r = us.from_neighbour(H[k], states[k + 1], tol, int(max_eval), upper[k] ** 2)
-                if r is not None and np.sqrt(max(r[0], 0.0)) < upper[k] and \
-                        keep_upper(k, r[0], r[1], r[2], float(np.linalg.norm(H[k], 2)), dg_only=True):
+                if r is not None and keep_upper(k, r[0], r[1], r[2], float(np.linalg.norm(H[k], 2)), dg_only=True):
                     states[k] = r[3]
         if search == "peak":
             peak_searches()
@@ -1734,6 +1731,13 @@ class _Frame:
             return None
         out.x = x
         return out if ls.verify(M, out, nM) else None
+
+
+def _exact_real(lam: np.ndarray) -> np.ndarray:
+    """The eigenvalues of ``M Q`` that :meth:`_LowerSolver.from_Q` takes as real: imaginary part
+    within 1e-10 of the modulus, modulus above 1e-14 of the largest."""
+    mag = np.abs(lam)
+    return (np.abs(lam.imag) <= 1e-10 * mag) & (mag > 1e-14 * mag.max(initial=0.0))
 
 
 def _lower_bound(ls: _LowerSolver, M, nM, v, v_alt, prev, upper, local_search: bool
