@@ -2,15 +2,11 @@
 import sys, time, json
 import numpy as np, pandas as pd, control
 import vegasim
-from vegasim.tune_cli import _baseline
 from vegasim import design as D
 import pathlib
 pathlib.Path("results/_scratch").mkdir(parents=True, exist_ok=True)
 
-m = vegasim.load_mission("vv05-like")
-base_df, _ = _baseline(m)                     # the CLI's target gains (cmd_tune)
-Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in base_df.itertuples()}
-W = D.load_weights("results/tune/legacy/weights.json")
+from _common import m, Kb_all, W   # the mission, the CLI's target gains, the bundled weights
 meta = json.load(open("results/tune/legacy/weights.json"))["meta"]
 times = [float(x) for x in sys.argv[1:]] or [5.0, 90.0]
 om = np.logspace(-3, 3, 4000)

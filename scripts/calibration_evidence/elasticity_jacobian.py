@@ -1,12 +1,9 @@
 """Elasticities at the stored optimum with small steps (no kink straddled), and linear reachability."""
 import sys, numpy as np, pandas as pd, vegasim
-from vegasim.tune_cli import _baseline
 from vegasim import design as D
 import pathlib
 pathlib.Path("results/_scratch").mkdir(parents=True, exist_ok=True)
-m = vegasim.load_mission("vv05-like")
-bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
-W = D.load_weights("results/tune/legacy/weights.json")
+from _common import m, Kb_all, W   # the mission, the CLI's target gains, the bundled weights
 t = float(sys.argv[1]); step = float(sys.argv[2]); Kb = Kb_all[t]; w = W[t]
 params = D.ELASTICITY_PARAMS + ("h_psi_db", "beta_max_deg")
 J = D.weight_elasticities(m, t, w, params=params, step=step, starts=2, seed=0)

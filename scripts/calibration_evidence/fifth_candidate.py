@@ -2,13 +2,10 @@
 usage: python scripts/calibration_evidence/fifth_candidate.py START T EXTRA...   START = stored (the bundled weights.json point, the CLI's stall) | guidelines
 EXTRA = none | W_psic | W_w | w_psi | h_psi_db | w_u"""
 import sys, time, json, numpy as np, vegasim
-from vegasim.tune_cli import _baseline
 from vegasim import design as D
 import pathlib
 pathlib.Path("results/_scratch").mkdir(parents=True, exist_ok=True)
-m = vegasim.load_mission("vv05-like")
-bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
-W = D.load_weights("results/tune/legacy/weights.json")
+from _common import m, Kb_all, W   # the mission, the CLI's target gains, the bundled weights
 start, t = sys.argv[1], float(sys.argv[2])
 paper = D.DesignWeights.for_mission(m)
 for extra in sys.argv[3:]:

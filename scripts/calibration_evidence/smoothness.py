@@ -1,10 +1,7 @@
 """Is K(w) smooth at the stored optimum? tune at w*exp(s) for small s, 2 and 5 starts; per-start gammas."""
 import sys, numpy as np, vegasim
-from vegasim.tune_cli import _baseline
 from vegasim import design as D
-m = vegasim.load_mission("vv05-like")
-bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
-W = D.load_weights("results/tune/legacy/weights.json")
+from _common import m, Kb_all, W   # the mission, the CLI's target gains, the bundled weights
 t = float(sys.argv[1]); Kb = Kb_all[t]; w = W[t]
 for starts in (2, 5, 20):
     tp = D.tune_point(m, t, w, starts=starts, seed=0)

@@ -10,12 +10,9 @@ Peak sets:  (a) local maxima of sigma_max(omega) of the weighted loop;
 import sys, numpy as np, vegasim
 from scipy.optimize import linprog
 from synthesis.hinfstruct import lft_lower
-from vegasim.tune_cli import _baseline
 from vegasim import design as D
 
-m = vegasim.load_mission("vv05-like")
-bdf, _ = _baseline(m); Kb_all = {float(r.t): np.array([r.Kp, r.Kd, r.Kz, r.Kzd]) for r in bdf.itertuples()}
-W = D.load_weights("results/tune/legacy/weights.json")
+from _common import m, Kb_all, W   # the mission, the CLI's target gains, the bundled weights
 om = np.concatenate([[0.0], np.logspace(-3, 3, 3000)])
 
 def resp(P, K):
