@@ -506,15 +506,25 @@ class _UpperSolver:
 
     # -- objective ---------------------------------------------------------------------------
 
-    def pencil(self, x: np.ndarray, Mt: np.ndarray):
-        """Normalised Hermitian matrix ``L_in^-1 H L_in^-H`` of the pencil and the factors."""
+    def _pencil_lower(self, x: np.ndarray, Mt: np.ndarray):
+        """The pencil's matrix ``L_in^-1 (M^H D_out M + j (G M - M^H G^H)) L_in^-H`` (Hermitian up
+        to rounding; LAPACK's Hermitian solvers read its lower triangle) and the factors:
+        ``(H, L_in, L_out, Li_in, Li_out, N, Gt)``. With ``A = Mt L_in^-H``: ``N = L_out^H A`` and
+        ``Gh N = L_in^-1 Gt A`` (``L_out^-H L_out^H = I``), one product fewer than forming ``Gh``."""
         L_in, L_out, Gt = self.unpack(x)
         Li_in = _lower_inverse(L_in, self.I_in)
         Li_out = Li_in if self.square else _lower_inverse(L_out, self.I_out)
-        N = L_out.conj().T @ Mt @ Li_in.conj().T
-        Gh = Li_in @ Gt @ Li_out.conj().T
-        GN = Gh @ N
+        A = Mt @ Li_in.conj().T
+        N = L_out.conj().T @ A
+        GN = Li_in @ (Gt @ A)
         H = N.conj().T @ N + 1j * (GN - GN.conj().T)
+        return H, L_in, L_out, Li_in, Li_out, N, Gt
+
+    def pencil(self, x: np.ndarray, Mt: np.ndarray):
+        """Normalised Hermitian matrix ``L_in^-1 H L_in^-H`` of the pencil (symmetrised) and the
+        factors, with ``Gh = L_in^-1 Gt L_out^-H``: ``(H, L_in, L_out, Li_in, Li_out, N, Gh)``."""
+        H, L_in, L_out, Li_in, Li_out, N, Gt = self._pencil_lower(x, Mt)
+        Gh = Li_in @ Gt @ Li_out.conj().T
         return 0.5 * (H + H.conj().T), L_in, L_out, Li_in, Li_out, N, Gh
 
     def fun_grad(self, x: np.ndarray, Mt: np.ndarray, lam_ref: float, tau: float, rec: dict):
@@ -532,16 +542,8 @@ class _UpperSolver:
         """Soft maximum ``tau log sum exp(lambda_k / (lam_ref tau))`` and its gradient; records
         the best exact ``lambda_max`` seen in ``rec``. A non-finite trial point (overflow of
         the exponential parametrisation) gives ``+inf``, which the line search rejects."""
-        L_in, L_out, Gt = self.unpack(x)
-        Li_in = _lower_inverse(L_in, self.I_in)
-        Li_out = Li_in if self.square else _lower_inverse(L_out, self.I_out)
-        # the pencil's matrix L_in^-1 (M^H D_out M + j (G M - M^H G^H)) L_in^-H with one product
-        # fewer than :meth:`pencil`: with A = Mt L_in^-H, N = L_out^H A and Gh N = L_in^-1 Gt A
-        # (L_out^-H L_out^H = I); only its lower triangle is read (no symmetrisation)
-        A = Mt @ Li_in.conj().T
-        N = L_out.conj().T @ A
-        GN = Li_in @ (Gt @ A)
-        H = N.conj().T @ N + 1j * (GN - GN.conj().T)
+        # only its lower triangle is read (zheevd, lower=1): no symmetrisation
+        H, L_in, L_out, Li_in, Li_out = self._pencil_lower(x, Mt)[:5]
         if not np.all(np.isfinite(H)):
             return np.inf, np.zeros(self.n)
         if self._ill_conditioned(L_in, Li_in, L_out, Li_out):
