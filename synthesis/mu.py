@@ -1441,8 +1441,9 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         beats the bound in hand; a smaller bound is kept if its D-G certificate holds. The
         sweep's warm chain can stall where the optimal scalings change fast along the grid and
         recover further on; walking back from there follows the better branch (VEGA loop at
-        60 s, ``bench_mu.py --sweep-check``: frequencies more than 1 % above a cold
-        single-frequency run 28 -> 16 of 104, the largest excess 66 -> 11.5 %, for ~20 % more
+        60 s, ``bench_mu.py --sweep-check``, the largest excess over a cold single-frequency run:
+        49.5 -> 8.2 %, frequencies more than 1 % above it 29 -> 26 of 104; in a run of the same
+        day with rounding-level differences 66 -> 11.5 % and 28 -> 16; for ~20 % more
         evaluations and 10-25 % more time). ``False`` for the plain forward sweep. Off the peak
         a tighter upper bound can leave a frequency without a local search
         (``local_search='peak'`` searches only where the upper bound exceeds the peak lower
@@ -1470,11 +1471,12 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     optimal scalings change fast along the grid, the warm-started optimisation can stall above
     the D-G optimum that a fresh start at that frequency reaches with the second pass's budget;
     the backward pass (``repair``) recovers much of it (VEGA loop at 60 s, measured with
-    ``benchmarks/bench_mu.py --sweep-check``: without it 28 of 104 frequencies above by more
-    than 1 %, up to 66 % at 2 rad/s; see ``repair`` for the figures with it). The peak, which
+    ``benchmarks/bench_mu.py --sweep-check``: without it up to 50-66 % above, 28-29 of 104
+    frequencies by more than 1 %; see ``repair`` for the figures with it). The peak, which
     robust stability reads, gets the second pass (there the two agree). ``mussv`` at each
-    frequency alone (about 4x the time) is a second opinion, not the optimum either: the sweep
-    is below it at a few frequencies (by up to 7 % on the VEGA loop).
+    frequency alone (about 4x the time) is a second opinion, not the optimum either: it moves
+    with rounding-level changes too, and the sweep is below it at some frequencies (by up to
+    10 % on the VEGA loop).
     """
     from threadpoolctl import threadpool_limits
 
