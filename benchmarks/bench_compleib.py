@@ -49,8 +49,9 @@ def _pin_one_thread() -> None:
 
 
 def run_problem(name: str, starts: int, seed: int, peer: bool, peer_starts: int | None = None,
-                peer_cpumax: float = 60.0) -> dict:
-    """hinfstruct and (optionally) the peer on one problem; a dict of the results."""
+                peer_cpumax: float = 60.0, boundary_margin: float | None = None) -> dict:
+    """hinfstruct and (optionally) the peer on one problem; a dict of the results
+    (``boundary_margin``: that argument of :func:`synthesis.hinfstruct`, ``None`` its default)."""
     _pin_one_thread()
     import numpy as np
 
@@ -63,10 +64,11 @@ def run_problem(name: str, starts: int, seed: int, peer: bool, peer_starts: int 
     row = {"problem": name, "nx": pr.nx, "nmeas": pr.nmeas, "ncon": pr.ncon}
     try:
         t0 = time.perf_counter()
-        r = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=starts, seed=seed)
+        r = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=starts, seed=seed, boundary_margin=boundary_margin)
         row.update(time=time.perf_counter() - t0, gamma=float(r.gamma), gamma_grid=float(r.gamma_grid),
                    success=bool(r.success), norm_certified=bool(r.norm_certified), error="",
                    iterations=int(sum(s.iterations for s in r.starts)),
+                   boundary_reruns=int(sum("re-run with SQP margin" in s.status for s in r.starts)),
                    stab_fail=int(sum(s.status == "stabilisation failed" for s in r.starts)),
                    status=min((s for s in r.starts if np.isfinite(s.gamma)), key=lambda s: s.gamma).status
                    if np.isfinite(r.gamma) else "no stabilising gain")
@@ -132,7 +134,7 @@ def main(argv=None) -> None:
     ap.add_argument("--jobs", type=int, default=1, help="problems run at a time (one core each)")
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--reference", type=pathlib.Path, nargs="*",
-                    default=[HERE / "compleib" / "issue10_values.json"],
+                    default=[HERE / "compleib" / "issue10_values.json", HERE / "compleib" / "verified.json"],
                     help="stored best values (JSON with a 'values' mapping), e.g. a --write-reference run")
     ap.add_argument("--write-reference", type=pathlib.Path, default=None)
     ap.add_argument("--reference-starts", type=int, default=20)
@@ -141,6 +143,9 @@ def main(argv=None) -> None:
                     help="re-summarise a table written by --csv (best known values recomputed)")
     ap.add_argument("--peer-cpumax", type=float, default=60.0,
                     help="peer time limit per start [s] (HIFOO's options.cpumax; its best point is kept)")
+    ap.add_argument("--boundary-margin", type=float, default=None,
+                    help="hinfstruct's boundary_margin [rad/s] (default: its own; 0: no boundary re-run, "
+                         "the behaviour before it)")
     a = ap.parse_args(argv)
 
     import numpy as np
@@ -174,9 +179,10 @@ def main(argv=None) -> None:
         return
 
     print(f"COMPleib: {len(names)} problems of at most {a.max_states} states, {a.starts} starts, seed {a.seed}, "
-          f"{a.jobs} problem(s) at a time, one BLAS thread each")
+          f"{a.jobs} problem(s) at a time, one BLAS thread each"
+          + ("" if a.boundary_margin is None else f", hinfstruct boundary_margin={a.boundary_margin:g}"))
     t_all = time.perf_counter()
-    jobs = [(n, a.starts, a.seed, not a.no_peer, None, a.peer_cpumax) for n in names]
+    jobs = [(n, a.starts, a.seed, not a.no_peer, None, a.peer_cpumax, a.boundary_margin) for n in names]
     rows = []
     hdr = (f"{'problem':10s} {'nx':>3s} {'gamma':>11s} {'best known':>11s} {'ratio':>7s} {'time s':>7s} "
            f"{'success':>7s} | {'peer gamma':>11s} {'peer s':>7s} {'g/peer':>7s} {'t_peer/t':>8s}  status")

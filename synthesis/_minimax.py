@@ -97,6 +97,9 @@ class SQPResult:
     converged: bool
     state: SQPState
     history: list = field(default_factory=list)
+    #: iterations whose subproblem had an admissibility row active (a positive multiplier: the
+    #: step was limited by the linearised stability constraint)
+    admissibility_active: int = 0
 
 
 #: band of the working set: the pieces with ``f_i >= F - BAND (|F| + floor)`` enter the
@@ -500,6 +503,7 @@ def minimax_sqp(evaluate: Callable[[np.ndarray, bool], Point | None], x0: np.nda
     fresh = False  # H just reset: a second failed line search stops
     hist = []
     band = _BAND
+    n_active = 0
     for it in range(1, max_iter + 1):
         rad = radius * max(1.0, float(np.max(np.abs(p.x))) if n else 1.0)
         qp = _Subproblem(p, st.H, st.mu, lb, ub, rad, f_floor, band=band)
@@ -522,6 +526,8 @@ def minimax_sqp(evaluate: Callable[[np.ndarray, bool], Point | None], x0: np.nda
                 if not qp.ok:
                     status = "subproblem failed"
                     break
+        if qp.lam_a.size and np.any(qp.lam_a > 0.0):
+            n_active += 1
         phi0 = p.merit(st.mu)
         scale = max(abs(p.F), f_floor)
         hist.append(phi0)
@@ -603,4 +609,4 @@ def minimax_sqp(evaluate: Callable[[np.ndarray, bool], Point | None], x0: np.nda
         if callback is not None and callback(p):
             status = "stopped"
             break
-    return SQPResult(p, it, nev, status, converged, st, hist)
+    return SQPResult(p, it, nev, status, converged, st, hist, n_active)

@@ -28,6 +28,19 @@ Method:
   backtracking trial point whose sampled (unrefined) maxima already put its merit above the
   acceptance level is rejected without refining its peaks or computing gradients (the refined
   peaks are never below the samples, so the decision is the same);
+* the boundary re-run: a start whose SQP came closer to the imaginary axis than the plant's own
+  time scale allows (a closed loop evaluated at a spectral abscissa above ``-boundary_margin``,
+  :func:`default_boundary_margin`: ``1e-4`` of the largest open-loop pole magnitude, at most
+  10 % of the smallest), or whose steps were limited by the linearised stability constraint, is
+  solved again from the same stabilised point with the SQP's margin raised to
+  ``boundary_margin``, and the better certified result kept. With the margin ``1e-6`` alone the
+  iterates of COMPleib ROC2, ROC10, HE3 crawled along the stability boundary at abscissae
+  ``-1e-5..-1e-3`` (hundreds of iterations) or stopped on it (ROC2: 77.6, certified optimum
+  13.27), and a step cut by the constraint sent HF2D15 to a poorer minimum (+1.1 %); the
+  relative margin alone fixes those but loses the flexible structures whose optimum keeps
+  lightly damped modes near the axis (EB5 2.06 -> 6.08, JE3 5.81 -> 61.6): the better of the
+  two keeps both. No re-run when ``boundary_margin < 10 stability_margin`` (plants with poles
+  near the origin: the relative margin would be the plain one);
 * random starts (each start's random numbers from its own child of ``seed``, so the result does
   not depend on ``workers``), in scaled variables; unstable starts go through a stabilising
   phase (smoothed spectral abscissa minimised by L-BFGS-B, then the exact abscissa by a
@@ -71,7 +84,7 @@ from .norms import hinf_norm
 from .tunable import Block, Gain, StateSpace, compile_controller
 
 __all__ = ["HinfstructResult", "StartRecord", "GoalResult", "hinfstruct", "lft_lower", "default_grid",
-           "auto_gain_scale"]
+           "auto_gain_scale", "default_boundary_margin"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -164,6 +177,32 @@ def auto_gain_scale(P: control.StateSpace, nmeas: int, ncon: int, nk: int = 0) -
     with np.errstate(divide="ignore", invalid="ignore"):
         S = rho / np.outer(b, c)
     return np.where(np.isfinite(S) & (S > 0), S, 1.0)
+
+
+#: the boundary margin relative to the largest nonzero open-loop pole magnitude, and its cap
+#: relative to the smallest (see :func:`default_boundary_margin`)
+BOUNDARY_MARGIN_REL = 1e-4
+BOUNDARY_MARGIN_CAP = 1e-1
+#: no boundary re-run when the boundary margin is less than this times the SQP's own margin
+BOUNDARY_MIN_RATIO = 10.0
+
+
+def default_boundary_margin(plants: Sequence[control.StateSpace], floor: float = 1e-6) -> float:
+    """Default stability margin (rad/s) of the boundary re-run of :func:`hinfstruct`.
+
+    ``max(floor, min(BOUNDARY_MARGIN_REL * p_max, BOUNDARY_MARGIN_CAP * p_min))`` with ``p_max``,
+    ``p_min`` the largest and smallest nonzero pole magnitudes of the (open-loop) plants: the same
+    relative distance from the imaginary axis at any time scale, but never more than 10 % of the
+    slowest mode's own magnitude. A start whose final closed loop has a spectral abscissa above
+    ``-boundary_margin`` is solved again with the SQP kept at that margin.
+    """
+    mags = [np.abs(np.linalg.eigvals(ss_matrices(p)[0])) for p in plants if p.nstates]
+    mags = np.concatenate(mags) if mags else np.zeros(0)
+    mags = mags[mags > 1e-10 * max(1.0, float(np.max(mags, initial=0.0)))]
+    if mags.size == 0:
+        return float(floor)
+    return max(float(floor), min(BOUNDARY_MARGIN_REL * float(np.max(mags)),
+                                 BOUNDARY_MARGIN_CAP * float(np.min(mags))))
 
 
 # --------------------------------------------------------------------------------------------
@@ -447,6 +486,7 @@ class _Problem:
     eps: float
     stab_retries: int
     max_iter: int
+    boundary_eps: float = 0.0  # the re-run's SQP margin (0: no re-run)
 
     def build(self):
         ctrl = compile_controller(self.block, self.ncon, self.nmeas, self.auto_scale)
@@ -461,8 +501,11 @@ class _Adapter:
     pieces ``sigma / g_scale`` at the local peaks of the objective plants, constraint pieces
     ``sigma - 1`` at those of the constraint plants, admissibility rows ``alpha + eps``."""
 
-    def __init__(self, ev: Evaluator, n_obj: int, g_scale: float, eps: float):
+    def __init__(self, ev: Evaluator, n_obj: int, g_scale: float, eps: float, a_path: list | None = None):
         self.ev, self.n_obj, self.g, self.eps = ev, n_obj, g_scale, eps
+        # [largest abscissa of the stable points evaluated after the first, count], shared over
+        # a start's grids
+        self.a_path = [-np.inf, 0] if a_path is None else a_path
 
     def peaks(self, x):
         """The :class:`synthesis._hinfeval.Peaks` of every plant at ``x`` (``None`` if unstable)."""
@@ -494,6 +537,10 @@ class _Adapter:
             peaks, alpha, dalpha = self.ev.evaluate(x, jac, screen)
         except (ValueError, np.linalg.LinAlgError):  # an ill-posed loop (I - K D22 singular)
             return None
+        if alpha.size and np.all(alpha < 0.0):  # a stable loop: accepted, or a trial point screened out
+            if self.a_path[1]:
+                self.a_path[0] = max(self.a_path[0], float(np.max(alpha)))
+            self.a_path[1] += 1
         if peaks is None and not np.any(alpha >= 0.0):  # screened out: the lower bounds only
             lo_f, lo_c = self._bound
             return Point(x.copy(), np.array([lo_f]), lo_c, alpha + self.eps, bound_only=True)
@@ -586,6 +633,37 @@ def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) ->
     else:
         xs = x0
     K_stab = ctrl.K(xs)
+    beps = prob.boundary_eps
+    rec, omega, a_path, n_active = _solve(prob, ctrl, parts, i, xs, prob.eps, K0, K_stab, stab_attempts, t0)
+    if not (beps >= BOUNDARY_MIN_RATIO * prob.eps and np.isfinite(rec.gamma) and (a_path > -beps or n_active)):
+        return rec, omega
+    # the SQP came closer to the imaginary axis than the boundary margin, or its steps were cut
+    # by the linearised stability constraint: solved again from the same stabilised point with
+    # the SQP kept at -beps (deterministic: no random numbers are drawn)
+    rec2, omega2, _, _ = _solve(prob, ctrl, parts, i, xs, beps, K0, K_stab, stab_attempts, t0)
+    iters, nev = rec.iterations + rec2.iterations, rec.evaluations + rec2.evaluations
+    # the certified one; then the one meeting the hard goals; between equals, the re-run only if
+    # lower by more than tol (so that a result the plain margin reaches is not moved by noise)
+    def rank(r):
+        return (not r.certified, not (np.isnan(r.goals) or r.goals <= 1.0 + prob.tol))
+
+    better = bool(np.isfinite(rec2.gamma) and (rank(rec2) < rank(rec) or (
+        rank(rec2) == rank(rec) and rec2.gamma < rec.gamma * (1.0 - prob.tol))))
+    note = (f"; closest abscissa {a_path:.3g}, {n_active} step(s) cut by the stability constraint: re-run with "
+            f"SQP margin {beps:.3g} "
+            f"(gamma {rec2.gamma:.6g}{'' if rec2.certified else ', not certified'}, "
+            f"against {rec.gamma:.6g}{'' if rec.certified else ', not certified'}): {'kept' if better else 'not kept'}")
+    keep, om = (rec2, omega2) if better else (rec, omega)
+    return dataclasses.replace(keep, iterations=iters, evaluations=nev, time=time.perf_counter() - t0,
+                               status=keep.status + note), om
+
+
+def _solve(prob: _Problem, ctrl, parts, i: int, xs: np.ndarray, eps: float, K0, K_stab, stab_attempts: int,
+           t0: float) -> tuple[StartRecord, np.ndarray, float, int]:
+    """SQP and certification of one start from its stabilised point ``xs``, the linearised
+    spectral abscissa kept ``<= -eps``. Returns its record, its final grid, the largest spectral
+    abscissa of the stable points evaluated after ``xs`` (``-inf`` if none) and the number of SQP
+    iterations whose step the linearised stability constraint limited."""
     grid = prob.grid
     ev = Evaluator(parts, ctrl, grid, n_obj=prob.n_obj)
     sig0 = ev.sigma(K_stab)
@@ -598,12 +676,15 @@ def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) ->
     x, state, iters, nev, refinements, status = xs, None, 0, 0, 0, "not run"
     point = None
     certified, gamma_ex, gamma_gr, w_pk, worst_goal, norm_cert = False, np.inf, np.inf, np.nan, np.nan, False
+    a_path = [-np.inf, 0]  # the largest abscissa over the evaluated points after the first, and their count
+    n_active = 0  # SQP iterations limited by the linearised stability constraint
     while True:
-        adapter = _Adapter(ev, prob.n_obj, g_scale, prob.eps)
+        adapter = _Adapter(ev, prob.n_obj, g_scale, eps, a_path)
         res = minimax_sqp(adapter, x, ctrl.lb, ctrl.ub, tol=prob.opt_tol, f_floor=f_floor, f_target=f_stop,
                           max_iter=max(prob.max_iter - iters, 1), state=state, p0=point, screening=True)
         iters += res.iterations
         nev += res.evaluations
+        n_active += res.admissibility_active
         state, status = res.state, res.status
         if res.status == "inadmissible start":
             break
@@ -643,7 +724,7 @@ def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) ->
         point = None
     rec = StartRecord(i, K0, K_stab, ctrl.K(x), gamma_ex, gamma_gr, iters, time.perf_counter() - t0, status,
                       stab_attempts, refinements, certified, w_pk, nev, worst_goal, norm_cert, x.copy())
-    return rec, ev.omega
+    return rec, ev.omega, float(a_path[0]), n_active
 
 
 # --------------------------------------------------------------------------------------------
@@ -740,6 +821,7 @@ def hinfstruct(
     opt_tol: float | None = None,
     max_refine: int = 10,
     stability_margin: float = 1e-6,
+    boundary_margin: float | None = None,
     stab_retries: int = 6,
     max_iter: int = 300,
     workers: int = 1,
@@ -790,7 +872,14 @@ def hinfstruct(
     max_refine : int
         Maximum number of grid refinements per start.
     stability_margin : float
-        ``eps`` of the linearised constraint ``spectral abscissa(A_cl) <= -eps``.
+        ``eps`` (rad/s) of the linearised constraint ``spectral abscissa(A_cl) <= -eps``.
+    boundary_margin : float, optional
+        A start whose final closed loop has a spectral abscissa above ``-boundary_margin``
+        (rad/s) is solved again from its stabilised point with the SQP's margin raised to
+        ``boundary_margin``; the better of the two is kept (the certified one; between equals,
+        the re-run only if it is lower by more than ``tol``). Default :func:`default_boundary_margin`
+        of the plants (``1e-4`` times the largest nonzero open-loop pole magnitude, at most
+        ``0.1`` times the smallest); ``0`` (or a value ``<= stability_margin``): no re-run.
     stab_retries : int
         Attempts of the stabilising phase per start.
     max_iter : int
@@ -867,9 +956,17 @@ def hinfstruct(
         raise ValueError("omega must be a non-empty array of frequencies >= 0 (np.inf allowed)")
     grid = np.unique(grid)
     opt_tol = float(tol) / 100.0 if opt_tol is None else float(opt_tol)
+    if not (np.isfinite(stability_margin) and stability_margin > 0):
+        raise ValueError(f"stability_margin must be positive and finite, got {stability_margin!r}")
+    if boundary_margin is None:
+        beps = default_boundary_margin(plants + goal_plants, float(stability_margin))
+    elif np.isfinite(boundary_margin) and boundary_margin >= 0:
+        beps = float(boundary_margin)
+    else:
+        raise ValueError(f"boundary_margin must be >= 0 and finite (0: no re-run), got {boundary_margin!r}")
     prob = _Problem(plants + goal_plants, len(plants), goal_names, int(nmeas), int(ncon), block, auto, grid,
                     float(tol), opt_tol, int(max_refine), float(stability_margin), int(stab_retries),
-                    int(max_iter))
+                    int(max_iter), beps)
     ctrl, parts = prob.build()
 
     # random starts: all drawn first from one stream (as before: the same starts for a static

@@ -578,3 +578,24 @@ def test_evaluator_samples_a_closed_loop_resonance_beyond_the_grid():
     j = int(np.argmax(peaks[0].s))
     assert peaks[0].s[j] == pytest.approx(1 / (2 * z * np.sqrt(1 - z * z)), rel=1e-8)
     assert peaks[0].w[j] == pytest.approx(wn * np.sqrt(1 - 2 * z * z), rel=1e-5)
+
+
+def test_default_boundary_margin_is_relative_to_the_largest_pole_capped_by_the_smallest():
+    from synthesis.hinfstruct import BOUNDARY_MARGIN_CAP, BOUNDARY_MARGIN_REL, default_boundary_margin
+
+    # poles -1 and -300 (and a plant without states): 1e-4 * 300 = 0.03 < 0.1 * 1; poles -1e-3
+    # and -300: capped at 0.1 * 1e-3; a plant at 1e-3 only: 1e-7 below the floor 1e-6
+    fast = control.ss(np.diag([-1.0, -300.0]), np.ones((2, 2)), np.ones((2, 2)), np.zeros((2, 2)))
+    wide = control.ss(np.diag([-1e-3, -300.0]), np.ones((2, 2)), np.ones((2, 2)), np.zeros((2, 2)))
+    slow = control.ss(np.diag([-1e-3]), np.ones((1, 2)), np.ones((2, 1)), np.zeros((2, 2)))
+    static = control.ss([], [], [], np.ones((2, 2)))
+    assert default_boundary_margin([fast, static]) == pytest.approx(BOUNDARY_MARGIN_REL * 300.0, rel=1e-12)
+    assert default_boundary_margin([wide]) == pytest.approx(BOUNDARY_MARGIN_CAP * 1e-3, rel=1e-12)
+    assert default_boundary_margin([slow]) == 1e-6
+    assert default_boundary_margin([static]) == 1e-6
+    for bad in (-1.0, np.inf, np.nan):
+        with pytest.raises(ValueError, match="boundary_margin"):
+            hinfstruct(scalar_stable_plant(), 1, 1, starts=1, boundary_margin=bad)
+    for bad in (0.0, -1.0, np.nan):
+        with pytest.raises(ValueError, match="stability_margin"):
+            hinfstruct(scalar_stable_plant(), 1, 1, starts=1, stability_margin=bad)

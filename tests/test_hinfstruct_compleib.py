@@ -38,3 +38,53 @@ def test_compleib_problem_within_one_percent_of_the_best_known(name):
     assert np.max(np.linalg.eigvals(cl.A).real) < 0
     assert res.gamma == pytest.approx(hinf_norm(cl).gamma, rel=1e-9)
     assert res.gamma_grid <= res.gamma * (1 + 1e-6)
+
+
+#: problems whose best start used to stop on a poorer local minimum because its SQP iterates came
+#: to (ROC2: crawled along) the stability boundary, or had steps limited by the linearised
+#: stability constraint (HF2D15), with the plain margin 1e-6: 77.5745 and 177197.05 from the same
+#: 5 starts (logged run of 2026-12-15), more than 1 % above the oracles: ROC2 the certified value
+#: stored in ``benchmarks/compleib/verified.json`` (13.2736, re-certified below), HF2D15 the
+#: HIFOO-style peer's best of the same 5 starts in that run (175243)
+BOUNDARY = {"ROC2": None, "HF2D15": 175243.0}
+
+
+def _verified():
+    import json
+
+    return json.loads((ROOT / "benchmarks" / "compleib" / "verified.json").read_text())
+
+
+@pytest.mark.parametrize("name", sorted(_verified()["values"]))
+def test_verified_best_known_values_hold_their_independent_certificate(name):
+    import verify
+
+    store = _verified()
+    g, K = store["values"][name], np.array(store["gains"][name])
+    c = verify.certificate(name, K, g)
+    # an independent check of the stored value (closed loop from the raw data, bounded-real
+    # Hamiltonian bracket +-1e-3, dense sweep: a sweep can only miss a peak, so it is a lower
+    # bound, within 1e-3 of the value at 40001 points on these well-damped peaks)
+    assert verify.certified(c), c
+    assert g * (1 - 1e-3) <= c["sweep_peak_1e-8_1e8_40001"] <= g * (1 + 1e-9)
+    # and the stored value is hinf_norm's of the stored gain (the table is self-consistent)
+    assert hinf_norm(lft_lower(problems.load(name).P, K, problems.load(name).nmeas,
+                               problems.load(name).ncon)).gamma == pytest.approx(g, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", sorted(BOUNDARY))
+def test_boundary_rerun_reaches_the_best_known(name):
+    pr = problems.load(name)
+    best = BOUNDARY[name] or _verified()["values"][name]
+    res = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0)
+    assert res.success
+    # within 1 % (the goal); 1e-3 below the oracle at most (a value lower than the
+    # certified/peer one would be a new best known, not an error, but the test would then be
+    # stale: it says so)
+    assert res.gamma <= 1.01 * best
+    assert res.gamma >= best * (1 - 1e-3), f"{name}: {res.gamma} below the stored best known {best}: update it"
+    assert any("re-run with SQP margin" in s.status and s.status.endswith(": kept") for s in res.starts)
+    # without the re-run (boundary_margin=0) the same starts give the old, poorer optimum
+    old = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0, boundary_margin=0.0)
+    assert old.gamma > 1.01 * best
+    assert not any("re-run" in s.status for s in old.starts)
