@@ -207,25 +207,42 @@ def reference_mussv(rev: str):
 
 
 def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", against: str | None = None,
-          repair: bool = True):
-    times = []
+          repair: bool = True, workers=(1,)):
+    """Time ``mussv`` over the grid in ``rounds`` interleaved rounds, once per worker count in
+    ``workers`` (the same bounds whatever the count: checked), and the reference revision."""
+    times = {w: [] for w in workers}
     ref_times = []
     ref = reference_mussv(against) if against else None
     if ref is not None:
         ref(P[:2] if isinstance(P, np.ndarray) else P, blk, omega[:2], progress=False)   # its NLP build
-    res = None
+    results = {}
+    variants = [("new", w) for w in workers] + ([("ref", None)] if ref is not None else [])
     for i in range(rounds):
-        # interleaved with the reference (alternating which goes first), if any
-        for which in (("new", "ref") if i % 2 == 0 else ("ref", "new")):
-            if which == "ref" and ref is None:
-                continue
+        # interleaved (alternating the order from round to round)
+        for which, w in (variants if i % 2 == 0 else variants[::-1]):
             t0 = time.perf_counter()
             if which == "new":
-                res = mussv(P, blk, omega, progress=False, local_search=local_search, repair=repair)
-                times.append(time.perf_counter() - t0)
+                results[w] = mussv(P, blk, omega, progress=False, local_search=local_search, repair=repair,
+                                   workers=w)
+                times[w].append(time.perf_counter() - t0)
             else:
                 res_ref = ref(P, blk, omega, progress=False)
                 ref_times.append(time.perf_counter() - t0)
+    res = results[workers[0]]
+    same = all(np.array_equal(r.upper, res.upper) and np.array_equal(r.lower, res.lower) for r in results.values())
+    print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}, repair={repair}) ==")
+    for w in workers:
+        tw = times[w]
+        print(f"workers={w}: time {min(tw):.2f} s (min of {rounds} rounds: " + ", ".join(f"{t:.2f}" for t in tw)
+              + f" s); {1e3 * min(tw) / len(omega):.0f} ms per frequency"
+              + ("" if w == workers[0] else f"; {min(times[workers[0]]) / min(tw):.2f}x workers={workers[0]}"))
+    if len(workers) > 1:
+        print(f"bounds with workers={', '.join(map(str, workers))}: {'identical' if same else 'DIFFERENT'}")
+    if ref is not None:
+        print(f"mussv at {against} (interleaved, its own defaults, one process): {min(ref_times):.2f} s (min of "
+              f"{rounds}: " + ", ".join(f"{t:.2f}" for t in ref_times) + " s): this one is "
+              + ", ".join(f"{min(ref_times) / min(times[w]):.2f}x faster with workers={w}" for w in workers)
+              + f"; its peaks upper {res_ref.upper.max():.5f}, lower {res_ref.lower.max():.5f}")
     k = res.peak_index
     ku = int(np.argmax(res.upper))
     print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}, repair={repair}) ==")
@@ -320,6 +337,9 @@ def main(argv=None):
                     help="compare the sweep with a cold single-frequency run at every frequency (~45 s more)")
     ap.add_argument("--no-repair", action="store_true",
                     help="sweeps without mussv's backward pass (repair=False)")
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2],
+                    help="worker counts timed on the main sweep (default: 1 2; mussv's segments stay at "
+                         "their default, so the bounds are the same)")
     ap.add_argument("--local-search", choices=["peak", "everywhere", "off"], default="peak",
                     help="mussv's local_search mode for the sweeps (default: its default, 'peak')")
     args = ap.parse_args(argv)
@@ -340,7 +360,8 @@ def main(argv=None):
           f"({[b.rows for b in S.blocks if b.kind == 'real']}), complex blocks "
           f"{[b.rows for b in S.blocks if b.kind != 'real']}; {len(omega)} frequencies")
     H = P if isinstance(P, np.ndarray) else freq_resp_matrices(*ss_matrices(P), omega)
-    res = sweep(H, blk, omega, args.rounds, label, args.local_search, args.against, not args.no_repair)
+    res = sweep(H, blk, omega, args.rounds, label, args.local_search, args.against, not args.no_repair,
+                workers=tuple(args.workers))
     if args.sweep_check:
         sweep_check(H, omega, blk, res, label)
     if args.peer_freqs > 0:

@@ -447,6 +447,7 @@ class _UpperSolver:
         ia = lambda v: np.asarray(v, dtype=int)
         self.dg_p, self.dg_in, self.dg_out = ia(dg_p), ia(dg_in), ia(dg_out)
         self.full_p = ia(full_p)
+        self.exp_p = np.concatenate([self.dg_p, self.full_p])     # the log-scale parameters
         self.full_in_p = ia(np.concatenate([[pp] * len(x) for pp, x in zip(full_p, full_in)])) if full_p else ia([])
         self.full_out_p = ia(np.concatenate([[pp] * len(x) for pp, x in zip(full_p, full_out)])) if full_p else ia([])
         self.full_in = ia(np.concatenate(full_in)) if full_p else ia([])
@@ -528,13 +529,14 @@ class _UpperSolver:
         return 0.5 * (H + H.conj().T), L_in, L_out, Li_in, Li_out, N, Gh
 
     def fun_grad(self, x: np.ndarray, Mt: np.ndarray, lam_ref: float, tau: float, rec: dict):
+        """:meth:`_fun_grad` with the guards: ``(inf, 0)`` at a non-finite point, a log-scale
+        beyond 40, or a non-finite result. Floating-point warnings are the caller's to silence
+        (:meth:`_run` evaluates under ``np.errstate(all='ignore')``)."""
         rec["nev"] = rec.get("nev", 0) + 1
-        if not np.all(np.isfinite(x)) or np.abs(x[self.dg_p]).max(initial=0.0) > 40.0 \
-                or np.abs(x[self.full_p]).max(initial=0.0) > 40.0:
+        if not np.isfinite(x).all() or (self.exp_p.size and np.abs(x[self.exp_p]).max() > 40.0):
             return np.inf, np.zeros(self.n)
-        with np.errstate(all="ignore"):
-            f, g = self._fun_grad(x, Mt, lam_ref, tau, rec)
-        if not (np.isfinite(f) and np.all(np.isfinite(g))):
+        f, g = self._fun_grad(x, Mt, lam_ref, tau, rec)
+        if not np.isfinite(g).all() or not np.isfinite(f):
             return np.inf, np.zeros(self.n)
         return f, g
 
@@ -605,9 +607,10 @@ class _UpperSolver:
         """``cond(L) > 1e5`` (``cond(D) > 1e10``, Frobenius estimate): the pencil would be
         evaluated with a relative error near ``eps cond(D)``, so such steps are refused (the
         certificate check would reject the result anyway)."""
-        c = _norm(L_in) * _norm(Li_in)
+        fro = lambda X: np.sqrt(np.vdot(X, X).real)
+        c = fro(L_in) * fro(Li_in)
         if not self.square:
-            c = max(c, _norm(L_out) * _norm(Li_out))
+            c = max(c, fro(L_out) * fro(Li_out))
         return c > self._COND_MAX * np.sqrt(L_in.shape[0])
 
     def lam_max(self, x: np.ndarray, Mt: np.ndarray) -> tuple[float, np.ndarray]:
@@ -666,6 +669,7 @@ class _UpperSolver:
         logd = np.zeros(ng)
         B2T = np.ascontiguousarray(B2.T)
         for _ in range(sweeps):
+            before = logd.copy()
             for i in range(ng):
                 d2 = np.exp(2 * logd)
                 num = d2 @ B2T[i]                     # column i: (d_j / d_i)^2 B_ji^2
@@ -673,6 +677,10 @@ class _UpperSolver:
                 if num > tiny and den > tiny:
                     logd[i] = 0.25 * np.log(num / den)
             logd -= logd.mean()
+            # converged: a sweep moved no scale by more than 1e-9 (relative); the balancing only
+            # starts the optimisation and frames the lower-bound searches
+            if np.abs(logd - before).max(initial=0.0) < 1e-9:
+                break
         logd = np.clip(logd, -15, 15)
         t_in = np.exp(logd[gin])
         t_out = np.exp(logd[gout])
@@ -775,7 +783,8 @@ class _UpperSolver:
             rec = {"lam": np.inf, "x": x0, "capped": 0, "nev": 0,
                    "abandon": [(n - (budget - left), lam) for n, lam in abandon]}
             f = lambda x, Mt=Mt, lam0=lam0, rec=rec: self.fun_grad(x, Mt, lam0, tau, rec)
-            Hinv = _bfgs(f, x0, Hinv, left, rec, tol)
+            with np.errstate(all="ignore"):
+                Hinv = _bfgs(f, x0, Hinv, left, rec, tol)
             left -= rec["nev"]
             xb = rec["x"]
             best = min(best, rec["lam"])
@@ -1384,9 +1393,155 @@ def _certify(us: _UpperSolver, M: np.ndarray, lam: float, sc: _Scalings, nM: flo
     raise RuntimeError("mussv: even sigma_max(M) could not be certified (M has non-finite entries?)")
 
 
+#: with ``segments=None``, :func:`mussv` splits a grid of at least twice this many frequencies
+#: into two warm chains (see ``segments``)
+SEGMENT_MIN_FREQS = 20
+
+
+@dataclass
+class _Segment:
+    """The per-frequency results of a sweep over the frequencies ``lo:lo + n`` (arrays indexed
+    from 0 here, by the global frequency index in ``states``); :meth:`join` puts segments end
+    to end, and the second pass of :func:`mussv` keeps working on the joined one."""
+
+    lo: int
+    upper: np.ndarray
+    low: np.ndarray
+    cert: np.ndarray
+    lmeth: np.ndarray
+    resid: np.ndarray
+    deltas: list
+    D_out: np.ndarray
+    D_in: np.ndarray
+    G: np.ndarray
+    solved: np.ndarray          # the upper-bound optimisation ran there (M != 0)
+    states: dict                # frequency index -> optimiser state, the ``keep`` largest bounds
+    frames: list
+    best_c: list
+    osb: list
+    starts: list
+
+    @classmethod
+    def empty(cls, S: BlockStructure, lo: int, nw: int) -> "_Segment":
+        return cls(lo, np.zeros(nw), np.zeros(nw), np.empty(nw, dtype=object),
+                   np.empty(nw, dtype=object), np.full(nw, np.nan), [None] * nw,
+                   np.zeros((nw, S.n_out, S.n_out), complex), np.zeros((nw, S.n_in, S.n_in), complex),
+                   np.zeros((nw, S.n_in, S.n_out), complex), np.zeros(nw, bool), {},
+                   [None] * nw, [None] * nw, [None] * nw, [[] for _ in range(nw)])
+
+    @classmethod
+    def join(cls, parts: list) -> "_Segment":
+        if len(parts) == 1:
+            return parts[0]
+        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])
+        lst = lambda name: [x for p in parts for x in getattr(p, name)]
+        states = {}
+        for p in parts:
+            states.update(p.states)
+        return cls(0, cat("upper"), cat("low"), cat("cert"), cat("lmeth"), cat("resid"), lst("deltas"),
+                   cat("D_out"), cat("D_in"), cat("G"), cat("solved"), states, lst("frames"),
+                   lst("best_c"), lst("osb"), lst("starts"))
+
+    def keep_lower(self, k: int, c: "_Candidate | None") -> None:
+        """Keep ``c`` at (local) index ``k`` if it is the smallest destabilising perturbation yet."""
+        if c is not None and (self.best_c[k] is None or c.norm < self.best_c[k].norm):
+            self.best_c[k] = c
+            self.low[k] = 1.0 / c.norm
+            self.deltas[k], self.resid[k], self.lmeth[k] = c.Delta, c.residual, c.method
+
+    def keep_upper(self, us: _UpperSolver, k: int, M: np.ndarray, lam, sc, v, nM, dg_only: bool = False) -> bool:
+        """Certify a refined upper bound at (local) ``k`` and keep it if it is smaller (and, with
+        ``dg_only``, if its D-G certificate holds, not a fallback's)."""
+        cand = _certify(us, M, lam, sc, nM)
+        if cand[0] >= self.upper[k] or (dg_only and cand[4] != "DG"):
+            return False
+        self.upper[k], self.D_out[k], self.D_in[k], self.G[k], self.cert[k] = cand
+        self.frames[k] = _Frame.of(us, M, self.osb[k], v)
+        return True
+
+
+def _sweep_segment(S: BlockStructure, H: np.ndarray, lo: int, *, tol: float, max_eval: int, lower: bool,
+                   search: str, repair: bool, keep: int, tick=None) -> _Segment:
+    """The first pass of :func:`mussv` over the stack ``H`` (global frequency indices
+    ``lo, lo + 1, ...``): one warm chain from a cold start at ``H[0]`` with the lower bounds of
+    that pass, then (``repair``) the backward pass. Keeps the optimiser states of the ``keep``
+    largest upper bounds (those the second pass can refine)."""
+    us = _UpperSolver(S)
+    ls = _LowerSolver(S)
+    nw = H.shape[0]
+    seg = _Segment.empty(S, lo, nw)
+    upper, cert, lmeth, frames, best_c, osb, starts = seg.upper, seg.cert, seg.lmeth, seg.frames, seg.best_c, seg.osb, seg.starts
+    states: list = [None] * nw
+    warm = None
+    prev = None
+    for k in range(nw):
+        Mk = H[k]
+        nM = float(np.linalg.norm(Mk, 2)) if Mk.size else 0.0
+        lmeth[k] = "none"
+        if nM == 0.0:
+            upper[k], cert[k] = 0.0, "zero"
+            seg.D_out[k], seg.D_in[k] = np.eye(S.n_out), np.eye(S.n_in)
+            if tick is not None:
+                tick()
+            continue
+        osb[k] = us.osborne(Mk)
+        # the best run whose scalings pass the certificate check (a warm state carried along
+        # the grid can drift to cond(D) ~ 1e18, beyond what the check can certify: seen on the
+        # VEGA loop; the chain then goes on from the other run's state); if none passes, the
+        # smallest fallback bound
+        chosen = None
+        for i, (lam, sc, v, st) in enumerate(us.solve(Mk, warm, tol, max_eval, cold=osb[k], alternatives=True)):
+            c = _certify(us, Mk, lam, sc, nM)
+            if chosen is None or (c[4] == "DG" and chosen[0][4] != "DG") or (
+                    chosen[0][4] != "DG" and c[0] < chosen[0][0]):
+                chosen = (c, v, st)
+            if c[4] == "DG":
+                if i > 0:
+                    # the better run failed the check: the other one (the cold probe, perhaps
+                    # abandoned early) goes on with a full budget
+                    lam, sc, v, st = us.resume(Mk, st, tol, max_eval)
+                    c2 = _certify(us, Mk, lam, sc, nM)
+                    if c2[4] == "DG" and c2[0] < c[0]:
+                        chosen = (c2, v, st)
+                break
+        (upper[k], seg.D_out[k], seg.D_in[k], seg.G[k], cert[k]), v, warm = chosen
+        states[k], frames[k] = warm, _Frame.of(us, Mk, osb[k], v)
+        seg.solved[k] = True
+        if lower:
+            fr = frames[k]
+            c, starts[k] = _lower_bound(ls, fr.M, fr.nM, fr.v, fr.v_alt, prev, upper[k], search == "everywhere")
+            seg.keep_lower(k, fr.back(ls, Mk, nM, c))
+            prev = best_c[k] if best_c[k] is not None else prev
+        if tick is not None:
+            tick()
+    if repair:
+        # the backward pass: each frequency tried from its upper neighbour's state (the sweep's
+        # warm chain can stall where the optimal scalings change fast along the grid, and
+        # recover further on: a walk back from there follows the better branch)
+        for k in range(nw - 2, -1, -1):
+            if states[k + 1] is None or states[k] is None or upper[k] <= 0:
+                continue
+            r = us.from_neighbour(H[k], states[k + 1], tol, max_eval, upper[k] ** 2)
+            if r is not None and seg.keep_upper(us, k, H[k], r[0], r[1], r[2], float(np.linalg.norm(H[k], 2)),
+                                                dg_only=True):
+                states[k] = r[3]
+    seg.states = {lo + int(k): states[k] for k in np.argsort(-upper, kind="stable")[:keep] if states[k] is not None}
+    return seg
+
+
+def _segment_task(args) -> _Segment:
+    """:func:`_sweep_segment` in a worker process (single-threaded BLAS)."""
+    from threadpoolctl import threadpool_limits
+
+    S, H, lo, opts = args
+    with threadpool_limits(1, "blas"):
+        return _sweep_segment(S, H, lo, **opts)
+
+
 def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eval: int = 200,
           lower: bool = True, local_search: bool | str = "peak", refine: int = 3, random_starts: int = 3,
-          seed: int = 0, progress: bool | None = None, repair: bool = True) -> MuResult:
+          seed: int = 0, progress: bool | None = None, repair: bool = True,
+          segments: int | None = None, workers: int = 1) -> MuResult:
     """Structured singular value bounds with repeated real scalars (MATLAB ``mussv``).
 
     Parameters
@@ -1449,6 +1604,16 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         (``local_search='peak'`` searches only where the upper bound exceeds the peak lower
         bound found so far), so its lower bound may be lower than without the pass; the peak
         lower bound is not affected.
+    segments : int, optional
+        The first pass (the warm-started sweep and the backward pass) runs as this many
+        independent chains over consecutive, equal parts of the grid, each from a cold start at
+        its first frequency. Default: 2 for grids of 40 frequencies or more, 1 below. The result
+        depends on ``segments``, never on ``workers``.
+    workers : int
+        Processes running the segments (``1``: in this process; more than ``segments`` are not
+        used). The second pass (refinement, local searches) runs in this process. On the VEGA
+        loop at 60 s (104 frequencies, 2 segments) 2 workers on the 2-core machine take
+        ~0.6 of the time of 1 (``benchmarks/bench_mu.py``).
 
     Returns
     -------
@@ -1500,88 +1665,50 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         raise ValueError(f"mussv: local_search must be 'peak', 'everywhere', 'off' or a bool, got {local_search!r}")
     search = modes[local_search] if lower else "off"
     nw = H.shape[0]
-    us = _UpperSolver(S)
-    ls = _LowerSolver(S)
-    upper = np.zeros(nw)
-    low = np.zeros(nw)
-    cert = np.empty(nw, dtype=object)
-    lmeth = np.empty(nw, dtype=object)
-    resid = np.full(nw, np.nan)
-    deltas = [None] * nw
-    D_out = np.zeros((nw, S.n_out, S.n_out), complex)
-    D_in = np.zeros((nw, S.n_in, S.n_in), complex)
-    G = np.zeros((nw, S.n_in, S.n_out), complex)
+    n_seg = (2 if nw >= SEGMENT_MIN_FREQS * 2 else 1) if segments is None else int(segments)
+    if n_seg < 1:
+        raise ValueError(f"mussv: segments must be >= 1, got {segments}")
+    if int(workers) < 1:
+        raise ValueError(f"mussv: workers must be >= 1, got {workers}")
+    n_seg = min(n_seg, max(nw, 1))
+    edges = np.linspace(0, nw, n_seg + 1).round().astype(int)
     from tqdm.auto import tqdm
     # default: a bar for 20 or more frequencies, on a terminal only (tqdm's disable=None)
     bar = tqdm(total=nw, desc="mussv", unit="freq",
                disable=(True if nw < 20 else None) if progress is None else not progress)
-    warm = None
-    prev = None
-    states: list = [None] * nw
-    frames: list = [None] * nw
-    best_c: list = [None] * nw
-    osb: list = [None] * nw
-    starts: list = [[] for _ in range(nw)]
+    opts = dict(tol=tol, max_eval=int(max_eval), lower=lower, search=search, repair=repair,
+                keep=max(int(refine), 0))
+    tasks = [(S, H[a:b], a, opts) for a, b in zip(edges[:-1], edges[1:])]
+    if int(workers) == 1 or n_seg == 1:
+        with threadpool_limits(1, "blas"):
+            parts = [_sweep_segment(S, Hs, a, tick=bar.update, **o) for S, Hs, a, o in tasks]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=min(int(workers), n_seg), mp_context=ctx) as ex:
+            parts = []
+            for p in ex.map(_segment_task, tasks):
+                parts.append(p)
+                bar.update(p.upper.size)
+    seg = _Segment.join(parts)
+    us = _UpperSolver(S)
+    ls = _LowerSolver(S)
+    upper, low, cert, lmeth, resid, deltas = seg.upper, seg.low, seg.cert, seg.lmeth, seg.resid, seg.deltas
+    D_out, D_in, G = seg.D_out, seg.D_in, seg.G
+    states, solved, frames, best_c, osb, starts = seg.states, seg.solved, seg.frames, seg.best_c, seg.osb, seg.starts
 
     def keep(k, c):
-        if c is not None and (best_c[k] is None or c.norm < best_c[k].norm):
-            best_c[k] = c
-            low[k] = 1.0 / c.norm
-            deltas[k], resid[k], lmeth[k] = c.Delta, c.residual, c.method
+        seg.keep_lower(k, c)
+
+    def keep_upper(k, lam, sc, v, nM) -> bool:
+        return seg.keep_upper(us, k, H[k], lam, sc, v, nM)
 
     with threadpool_limits(1, "blas"):
-        for k in range(nw):
-            Mk = H[k]
-            nM = float(np.linalg.norm(Mk, 2)) if Mk.size else 0.0
-            lmeth[k] = "none"
-            if nM == 0.0:
-                upper[k], cert[k] = 0.0, "zero"
-                D_out[k], D_in[k] = np.eye(S.n_out), np.eye(S.n_in)
-                bar.update()
-                continue
-            osb[k] = us.osborne(Mk)
-            # the best run whose scalings pass the certificate check (a warm state carried along
-            # the grid can drift to cond(D) ~ 1e18, beyond what the check can certify: seen on the
-            # VEGA loop; the chain then goes on from the other run's state); if none passes, the
-            # smallest fallback bound
-            chosen = None
-            for i, (lam, sc, v, st) in enumerate(us.solve(Mk, warm, tol, int(max_eval), cold=osb[k],
-                                                          alternatives=True)):
-                c = _certify(us, Mk, lam, sc, nM)
-                if chosen is None or (c[4] == "DG" and chosen[0][4] != "DG") or (
-                        chosen[0][4] != "DG" and c[0] < chosen[0][0]):
-                    chosen = (c, v, st)
-                if c[4] == "DG":
-                    if i > 0:
-                        # the better run failed the check: the other one (the cold probe, perhaps
-                        # abandoned early) goes on with a full budget
-                        lam, sc, v, st = us.resume(Mk, st, tol, int(max_eval))
-                        c2 = _certify(us, Mk, lam, sc, nM)
-                        if c2[4] == "DG" and c2[0] < c[0]:
-                            chosen = (c2, v, st)
-                    break
-            (upper[k], D_out[k], D_in[k], G[k], cert[k]), v, warm = chosen
-            states[k], frames[k] = warm, _Frame.of(us, Mk, osb[k], v)
-            if lower:
-                fr = frames[k]
-                c, starts[k] = _lower_bound(ls, fr.M, fr.nM, fr.v, fr.v_alt, prev, upper[k],
-                                            search == "everywhere")
-                keep(k, fr.back(ls, Mk, nM, c))
-                prev = best_c[k] if best_c[k] is not None else prev
-            bar.update()
         # second pass where it matters: at the frequencies of the largest upper bounds the
         # upper-bound optimisation goes on (2 max_eval more, tol / 3) and the lower bound gets
         # random starts and the neighbours' worst cases
-
-        def keep_upper(k, lam, sc, v, nM, dg_only: bool = False) -> bool:
-            """Certify a refined upper bound at ``k`` and keep it if it is smaller (and, with
-            ``dg_only``, if its D-G certificate holds, not a fallback's)."""
-            cand = _certify(us, H[k], lam, sc, nM)
-            if cand[0] >= upper[k] or (dg_only and cand[4] != "DG"):
-                return False
-            upper[k], D_out[k], D_in[k], G[k], cert[k] = cand
-            frames[k] = _Frame.of(us, H[k], osb[k], v)
-            return True
 
         def refine_upper(k):
             nM = float(np.linalg.norm(H[k], 2))
@@ -1608,7 +1735,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             for k in np.argsort(-upper, kind="stable"):
                 if upper[k] <= low.max() * (1 + tol):
                     break
-                if states[k] is None:
+                if not solved[k]:
                     continue
                 nM = float(np.linalg.norm(H[k], 2))
                 fr = frames[k]             # (the balancing, hence fr.M, is that of the sweep)
@@ -1620,16 +1747,6 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 keep(k, fr.back(ls, H[k], nM, _local_from(ls, fr.M, fr.nM, cand, fr.into(best_c[k]), upper[k],
                                                           enough=upper[k] / (1 + tol))))
 
-        if repair:
-            # the backward pass: each frequency tried from its upper neighbour's state (the
-            # sweep's warm chain can stall where the optimal scalings change fast along the grid,
-            # and recover further on: a walk back from there follows the better branch)
-            for k in range(nw - 2, -1, -1):
-                if states[k + 1] is None or states[k] is None or upper[k] <= 0:
-                    continue
-                r = us.from_neighbour(H[k], states[k + 1], tol, int(max_eval), upper[k] ** 2)
-                if r is not None and keep_upper(k, r[0], r[1], r[2], float(np.linalg.norm(H[k], 2)), dg_only=True):
-                    states[k] = r[3]
         if search == "peak":
             peak_searches()
             # the upper bound's peak: refine the frequency of the largest upper bound until that
@@ -1641,18 +1758,18 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
                 if k in done or upper[k] <= 0 or upper[k] <= low.max() * (1 + tol / 3):
                     break
                 done.add(k)
-                if states[k] is not None:
+                if k in states:
                     refine_upper(k)
             order = [k for k in np.argsort(-upper, kind="stable")[: max(int(refine), 0)]
                      if upper[k] > low.max() * (1 + tol)]
         else:
             order = [k for k in np.argsort(-upper) if upper[k] > 0][: max(int(refine), 0)]
             for k in order:
-                if states[k] is not None:
+                if k in states:
                     refine_upper(k)
         if search != "off" and refine > 0:
             for k in order:
-                if low[k] >= upper[k] * (1 - 1e-6) or states[k] is None:
+                if low[k] >= upper[k] * (1 - 1e-6) or not solved[k]:
                     continue
                 nM = float(np.linalg.norm(H[k], 2))
                 seeds = [best_c[j] for j in (k - 1, k + 1) if 0 <= j < nw and best_c[j] is not None]

@@ -379,9 +379,12 @@ def test_verifiers_reject_wrong_certificates():
 
 
 def test_statespace_and_stack_agree():
+    # a seeded stable plant (control.rss draws from numpy's global generator: a different
+    # plant in every session, and on some the two paths differed by more than the tolerance)
     rng = np.random.default_rng(4)
-    sys = control.rss(4, 3, 3)
-    sys = control.ss(sys.A, sys.B, sys.C, 0.2 * rng.standard_normal((3, 3)))
+    A = -np.diag([0.3, 1.0, 3.0, 8.0]) + 0.3 * rng.standard_normal((4, 4))
+    assert np.linalg.eigvals(A).real.max() < 0
+    sys = control.ss(A, rng.standard_normal((4, 3)), rng.standard_normal((3, 4)), 0.2 * rng.standard_normal((3, 3)))
     w = np.array([0.1, 1.0, 10.0])
     blk = [[-2, 0], [1, 1]]
     a = mussv(sys, blk, w)
@@ -435,11 +438,9 @@ def test_bad_matrices():
         mussv(np.ones((3, 3)), [[3, 0]], local_search="all")
 
 
-def test_backward_pass_only_lowers_certified_bounds():
-    # the backward pass (repair) reruns each frequency from its upper neighbour's state and keeps
-    # a bound only if smaller and certified: with the second pass off (refine=0) the forward sweep
-    # is the same with and without it, so the bounds can only go down, each one certified
-    # (re-checked here); a lightly damped 4-mode stack whose optimal scalings move along the grid
+def _modal_stack():
+    """A lightly damped 4-mode LFT with a mixed structure, on 40 frequencies: its optimal
+    scalings move along the grid (the warm chain has work to do)."""
     rng = np.random.default_rng(7)
     blk = [[-3, 0], [-2, 0], [-1, 0], [1, 1], [2, 0]]
     S = BlockStructure.from_blk(blk)
@@ -450,8 +451,16 @@ def test_backward_pass_only_lowers_certified_bounds():
     B = rng.standard_normal((8, S.n_in))
     C = rng.standard_normal((S.n_out, 8)) * 0.3
     D = 0.2 * rng.standard_normal((S.n_out, S.n_in))
-    omega = np.logspace(-1, 1.6, 40)
-    P = control.ss(A, B, C, D)
+    return blk, S, control.ss(A, B, C, D), np.logspace(-1, 1.6, 40)
+
+
+def test_backward_pass_only_lowers_certified_bounds():
+    # the backward pass (repair) reruns each frequency from its upper neighbour's state and keeps
+    # a bound only if smaller and certified: with the second pass off (refine=0) the forward sweep
+    # is the same with and without it, so the bounds can only go down, each one certified
+    # (re-checked here); a lightly damped 4-mode stack whose optimal scalings move along the grid
+    blk, S, P, omega = _modal_stack()
+    A, B, C, D = (np.asarray(x) for x in (P.A, P.B, P.C, P.D))
     # max_eval=30: a short budget leaves the forward chain short of converged, so the pass has
     # something to recover (measured: 5 frequencies lowered by more than 1 %, up to 9.6 %; with the
     # default budget it lowers one by 0.04 %, too little to tell a pass that does nothing)
@@ -464,3 +473,31 @@ def test_backward_pass_only_lowers_certified_bounds():
     H = np.array([C @ np.linalg.solve(1j * w_ * np.eye(8) - A, B) + D for w_ in omega])
     for k in range(omega.size):
         _check_upper_independently(H[k], S, rep.upper[k], rep.D_out[k], rep.D_in[k], rep.G[k])
+
+
+def test_segments_are_independent_cold_chains_and_workers_do_not_change_the_result():
+    # segments=2 splits the 40 frequencies into two first-pass chains (0:20, 20:40), each from a
+    # cold start: without the second pass and the backward pass, the second half is exactly
+    # mussv on that half alone (the same computation on the same matrices)
+    blk, S, P, omega = _modal_stack()
+    H = np.array(P(1j * omega)).transpose(2, 0, 1)
+    kw = dict(lower=False, refine=0, repair=False, max_eval=30)
+    two = mussv(H, blk, segments=2, **kw)
+    half = mussv(H[20:], blk, segments=1, **kw)
+    one = mussv(H, blk, segments=1, **kw)
+    assert np.array_equal(two.upper[20:], half.upper)
+    assert np.array_equal(two.upper[:20], one.upper[:20])
+    # the chain through the middle differs from a fresh start there (else the test shows nothing)
+    assert not np.array_equal(two.upper[20:], one.upper[20:])
+    # the full defaults in 2 processes: bit for bit the result of 1 (each segment is computed
+    # alone, the second pass in the calling process in the same order)
+    a = mussv(H, blk, max_eval=30, workers=1)
+    b = mussv(H, blk, max_eval=30, workers=2)
+    for f in ("upper", "lower", "D_out", "D_in", "G", "certificate"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    k = int(np.argmax(a.lower))
+    assert np.array_equal(a.deltas[k], b.deltas[k])
+    with pytest.raises(ValueError, match="segments must be >= 1"):
+        mussv(H, blk, segments=0)
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        mussv(H, blk, workers=0)

@@ -24,7 +24,8 @@ def _analyse(m, sched, label, t, args):
     from .robust import robust_stability
 
     pt = sched.at(operating_point(m, t).v_ng)
-    return robust_stability(m, t, pt, omega=args.n_omega, regularisation=args.regularisation, controller=label)
+    return robust_stability(m, t, pt, omega=args.n_omega, regularisation=args.regularisation, controller=label,
+                            workers=args.workers)
 
 
 def _report(r) -> None:
@@ -58,6 +59,8 @@ def cmd_mu(args) -> int:
     from .margins_cli import load_schedule
 
     m = vegasim.load_mission(args.mission)
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
     if args.n_omega < 3:
         raise ValueError(f"--n-omega must be at least 3, got {args.n_omega}")
     names = [args.controller] + list(args.compare or [])
@@ -123,4 +126,6 @@ def register(sub, common) -> None:
                     help="complex part added to the TVC flag (default 0.01, the paper's 1 %%)")
     sp.add_argument("--out", default=None, help="output folder (default results/mu; "
                     "results/<mission>/mu for a mission other than vv05-like)")
+    sp.add_argument("--workers", type=int, default=2,
+                    help="processes for each frequency sweep, >= 1 (default 2; the bounds do not depend on it)")
     sp.set_defaults(func=cmd_mu)
