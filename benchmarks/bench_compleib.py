@@ -7,7 +7,9 @@ structures... This script runs every problem of at most ``--max-states`` states 
 starts, seed 0, and, from the *same* random starts, the Python peer
 :func:`benchmarks.compleib.peer.hifoo_bfgs` (HIFOO's nonsmooth BFGS on the exact norm, its
 defaults). Per problem: ``gamma`` (exact), the best known value (the lowest of the published
-ones in ``compleib/published.json``, this run's and, if given, a stored reference run), the
+ones in ``compleib/published.json``, this run's, and the stored references: by default the
+issue's values ``compleib/issue10_values.json`` and the certified values that hinfstruct found
+below all others, ``compleib/verified.json``), the
 ratio, the time, ``success``, and the same for the peer. Summary: problems within 1 % of the
 best known, failures by class, median time per problem by size, time and gamma ratios against
 the peer.
@@ -18,6 +20,9 @@ first). Run as::
 
     python benchmarks/bench_compleib.py [--jobs 2] [--max-states 60] [--problems AC1 HE1 ...] \\
         | tee results/benchmarks/bench_compleib.log
+
+``--boundary-margin 0`` runs hinfstruct without its boundary re-run (the behaviour before it), to
+compare the two on the same machine.
 
 A reference run of the peer with more starts (the "independent multi-start nonsmooth BFGS" of
 the best known values) is written by ``--write-reference FILE --reference-starts 20`` and read
