@@ -33,7 +33,10 @@ Method:
   :func:`default_boundary_margin`: ``1e-4`` of the largest open-loop pole magnitude, at most
   10 % of the smallest), or whose steps were limited by the linearised stability constraint, is
   solved again from the same stabilised point with the SQP's margin raised to
-  ``boundary_margin``, and the better certified result kept. With the margin ``1e-6`` alone the
+  ``boundary_margin``, and the better certified result kept; a second pass after all starts,
+  skipped when two certified starts already agree on the best value within ``tol`` (an optimum
+  found from two starts: the VEGA design points, whose five starts all reach the same gains,
+  take no re-run). With the margin ``1e-6`` alone the
   iterates of COMPleib ROC2, ROC10, HE3 crawled along the stability boundary at abscissae
   ``-1e-5..-1e-3`` (hundreds of iterations) or stopped on it (ROC2: 77.6, certified optimum
   13.27), and a step cut by the constraint sent HF2D15 to a poorer minimum (+1.1 %); the
@@ -618,8 +621,11 @@ def _exact_fast(ev: Evaluator, x, peaks) -> list:
     return out
 
 
-def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) -> tuple[StartRecord, np.ndarray]:
-    """Stabilise, solve, certify one start. Returns its record and its final grid."""
+def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) -> tuple[StartRecord, np.ndarray, tuple | None]:
+    """Stabilise, solve, certify one start with the SQP margin ``prob.eps``. Returns its record,
+    its final grid and, when it qualifies for the boundary re-run (:func:`_boundary_rerun`),
+    ``(xs, a_path, n_active)`` (its stabilised point, the closest abscissa of its path, the steps
+    cut by the stability constraint), else ``None``."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed_seq)
     K0 = ctrl.K(x0)
@@ -629,21 +635,29 @@ def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) ->
         xs, stab_attempts = _stabilise(parts, ctrl, x0, prob.eps, rng, prob.stab_retries)
         if xs is None:
             return StartRecord(i, K0, K0, K0, np.inf, np.inf, 0, time.perf_counter() - t0, "stabilisation failed",
-                               stab_attempts, 0, False, x=x0), prob.grid
+                               stab_attempts, 0, False, x=x0), prob.grid, None
     else:
         xs = x0
-    K_stab = ctrl.K(xs)
+    rec, omega, a_path, n_active = _solve(prob, ctrl, parts, i, xs, prob.eps, K0, ctrl.K(xs), stab_attempts, t0)
     beps = prob.boundary_eps
-    rec, omega, a_path, n_active = _solve(prob, ctrl, parts, i, xs, prob.eps, K0, K_stab, stab_attempts, t0)
-    if not (beps >= BOUNDARY_MIN_RATIO * prob.eps and np.isfinite(rec.gamma) and (a_path > -beps or n_active)):
-        return rec, omega
-    # the SQP came closer to the imaginary axis than the boundary margin, or its steps were cut
-    # by the linearised stability constraint: solved again from the same stabilised point with
-    # the SQP kept at -beps (deterministic: no random numbers are drawn)
-    rec2, omega2, _, _ = _solve(prob, ctrl, parts, i, xs, beps, K0, K_stab, stab_attempts, t0)
-    iters, nev = rec.iterations + rec2.iterations, rec.evaluations + rec2.evaluations
-    # the certified one; then the one meeting the hard goals; between equals, the re-run only if
-    # lower by more than tol (so that a result the plain margin reaches is not moved by noise)
+    if beps >= BOUNDARY_MIN_RATIO * prob.eps and np.isfinite(rec.gamma) and (a_path > -beps or n_active):
+        return rec, omega, (xs, a_path, n_active)
+    return rec, omega, None
+
+
+def _boundary_rerun(prob: _Problem, ctrl, parts, rec: StartRecord, omega: np.ndarray, info: tuple
+                    ) -> tuple[StartRecord, np.ndarray]:
+    """The boundary re-run of one start: its SQP came closer to the imaginary axis than the
+    boundary margin ``beps``, or its steps were cut by the linearised stability constraint; it is
+    solved again from the same stabilised point with the SQP kept at ``-beps`` (no random numbers
+    are drawn) and the better result kept: the certified one, then the one meeting the hard
+    goals; between equals, the re-run only if lower by more than ``tol`` (a result that the
+    plain margin reaches is not moved by round-off)."""
+    xs, a_path, n_active = info
+    beps = prob.boundary_eps
+    t0 = time.perf_counter()
+    rec2, omega2, _, _ = _solve(prob, ctrl, parts, rec.index, xs, beps, rec.K0, rec.K_stab, rec.stab_attempts, t0)
+
     def rank(r):
         return (not r.certified, not (np.isnan(r.goals) or r.goals <= 1.0 + prob.tol))
 
@@ -654,8 +668,17 @@ def _run_start(prob: _Problem, ctrl, parts, i: int, x0: np.ndarray, seed_seq) ->
             f"(gamma {rec2.gamma:.6g}{'' if rec2.certified else ', not certified'}, "
             f"against {rec.gamma:.6g}{'' if rec.certified else ', not certified'}): {'kept' if better else 'not kept'}")
     keep, om = (rec2, omega2) if better else (rec, omega)
-    return dataclasses.replace(keep, iterations=iters, evaluations=nev, time=time.perf_counter() - t0,
+    return dataclasses.replace(keep, iterations=rec.iterations + rec2.iterations,
+                               evaluations=rec.evaluations + rec2.evaluations, time=rec.time + rec2.time,
                                status=keep.status + note), om
+
+
+def _best_confirmed(records: list[StartRecord], tol: float) -> bool:
+    """Whether at least two certified starts reached the best certified value within ``tol``
+    (relative): the optimum of a basin found from two starts, so that the boundary re-runs are
+    skipped."""
+    g = sorted(r.gamma for r in records if r.certified and np.isfinite(r.gamma))
+    return len(g) >= 2 and g[1] <= g[0] * (1.0 + tol) + 1e-300
 
 
 def _solve(prob: _Problem, ctrl, parts, i: int, xs: np.ndarray, eps: float, K0, K_stab, stab_attempts: int,
@@ -744,6 +767,13 @@ def _worker_start(args):
     w = _WORKER
     with threadpoolctl.threadpool_limits(1):
         return _run_start(w["prob"], w["ctrl"], w["parts"], i, x0, seed_seq)
+
+
+def _worker_rerun(args):
+    rec, omega, info = args
+    w = _WORKER
+    with threadpoolctl.threadpool_limits(1):
+        return _boundary_rerun(w["prob"], w["ctrl"], w["parts"], rec, omega, info)
 
 
 # --------------------------------------------------------------------------------------------
@@ -874,10 +904,12 @@ def hinfstruct(
     stability_margin : float
         ``eps`` (rad/s) of the linearised constraint ``spectral abscissa(A_cl) <= -eps``.
     boundary_margin : float, optional
-        A start whose final closed loop has a spectral abscissa above ``-boundary_margin``
-        (rad/s) is solved again from its stabilised point with the SQP's margin raised to
-        ``boundary_margin``; the better of the two is kept (the certified one; between equals,
-        the re-run only if it is lower by more than ``tol``). Default :func:`default_boundary_margin`
+        A start whose SQP evaluated a closed loop with a spectral abscissa above
+        ``-boundary_margin`` (rad/s), or had steps cut by the linearised stability constraint, is
+        solved again from its stabilised point with the SQP's margin raised to
+        ``boundary_margin``, unless two certified starts already agree on the best value within
+        ``tol``; the better of the two is kept (the certified one, then the one meeting the hard
+        goals; between equals, the re-run only if it is lower by more than ``tol``). Default :func:`default_boundary_margin`
         of the plants (``1e-4`` times the largest nonzero open-loop pole magnitude, at most
         ``0.1`` times the smallest); ``0`` (or a value ``<= stability_margin``): no re-run.
     stab_retries : int
@@ -983,6 +1015,19 @@ def hinfstruct(
         x0s[0] = np.clip(ctrl.x_of({}), ctrl.lb, ctrl.ub)
 
     tasks = list(zip(range(int(starts)), x0s, children))
+
+    def reruns(out):
+        # the boundary re-runs (second pass, after every start: the same for any worker count),
+        # skipped when two certified starts already agree on the best value
+        recs = [r for r, _, _ in out]
+        todo = [] if _best_confirmed(recs, prob.tol) else [(r, g, info) for r, g, info in out if info is not None]
+        return todo
+
+    def merge(out, done):
+        by = {r.index: (r, g) for r, g, _ in out}
+        by.update({r.index: (r, g) for r, g in done})
+        return [by[i] for i in sorted(by)]
+
     if workers == 1 or starts == 1:
         it = tasks
         if progress:
@@ -994,6 +1039,7 @@ def hinfstruct(
         # with one)
         with threadpoolctl.threadpool_limits(1):
             out = [_run_start(prob, ctrl, parts, i, x0, ss) for i, x0, ss in it]
+            done = [_boundary_rerun(prob, ctrl, parts, r, g, info) for r, g, info in reruns(out)]
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
@@ -1007,6 +1053,8 @@ def hinfstruct(
 
                 res_it = tqdm(res_it, total=len(tasks), desc="hinfstruct starts", unit="start")
             out = list(res_it)
+            done = list(ex.map(_worker_rerun, reruns(out)))
+    out = merge(out, done)
     records = [r for r, _ in out]
     grids = {r.index: g for r, g in out}
     return _assemble(prob, ctrl, parts, records, grids)

@@ -74,6 +74,8 @@ def test_verified_best_known_values_hold_their_independent_certificate(name):
 
 @pytest.mark.parametrize("name", sorted(BOUNDARY))
 def test_boundary_rerun_reaches_the_best_known(name):
+    """No two starts agree on the best value here, so the re-runs are not skipped (see
+    ``test_boundary_reruns_are_skipped_when_two_starts_agree``)."""
     pr = problems.load(name)
     best = BOUNDARY[name] or _verified()["values"][name]
     res = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0)
@@ -84,7 +86,23 @@ def test_boundary_rerun_reaches_the_best_known(name):
     assert res.gamma <= 1.01 * best
     assert res.gamma >= best * (1 - 1e-3), f"{name}: {res.gamma} below the stored best known {best}: update it"
     assert any("re-run with SQP margin" in s.status and s.status.endswith(": kept") for s in res.starts)
+    if name == "ROC2":
+        # the re-runs are a second pass over the starts: the same result in two processes
+        r2 = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0, workers=2)
+        assert r2.gamma == res.gamma and np.array_equal(r2.K, res.K)
+        assert [s.status for s in r2.starts] == [s.status for s in res.starts]
     # without the re-run (boundary_margin=0) the same starts give the old, poorer optimum
     old = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0, boundary_margin=0.0)
     assert old.gamma > 1.01 * best
     assert not any("re-run" in s.status for s in old.starts)
+
+
+def test_boundary_reruns_are_skipped_when_two_starts_agree():
+    # EB5: every start reaches 2.05638 with the plain margin (lightly damped structural modes at
+    # abscissa -4e-5, inside the boundary margin 0.04, which feedback cannot move): a confirmed
+    # optimum, no re-run (they would all end at 6.1-39 and not be kept)
+    pr = problems.load("EB5")
+    res = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0)
+    assert res.success and not any("re-run" in s.status for s in res.starts)
+    g = sorted(s.gamma for s in res.starts)
+    assert g[1] <= g[0] * (1 + 1e-3)
