@@ -10,8 +10,9 @@ Run as a script (the peer needs the ``bench`` extra: ``pip install -e ".[bench]"
    regularisation on TVC, 36 channels, on :func:`vegasim.robust.mu_grid` (100 log-spaced points,
    omega = 0 and the lightly damped poles), in ``--rounds`` timing rounds (minimum reported; goal
    10 s for 100 frequencies), with ``mussv``'s defaults: ``local_search='peak'``
-   (``--local-search`` for the others) and the backward pass ``repair=True`` (``--no-repair`` for
-   the plain forward sweep).
+   (``--local-search`` for the others), the backward pass ``repair=True`` (``--no-repair`` for
+   the plain forward sweep) and two first-pass segments, timed with ``--workers`` processes
+   (default: 1 and 2, interleaved; the bounds are checked to be identical).
 2. **Peer**: at ``--peer-freqs`` frequencies (the peak of the upper bound, then spread over the
    grid), the same D-G upper bound as an LMI solved by cvxpy + Clarabel with bisection on beta
    (``--peer-rtol``, from ``[0, sigma_max(M)]``), timed against ``mussv`` at the same single
