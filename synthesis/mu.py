@@ -26,7 +26,9 @@ Upper bound (Fan, Tits & Doyle 1991; Young, Newlin & Doyle 1995)
     point and BFGS matrix, with a cold probe against a stalled warm state (abandoned early when
     clearly losing); if the better run's scalings fail the certificate check, the other run's
     are taken and the grid goes on from them. After the sweep, a backward pass reruns each
-    frequency from its upper neighbour's state (``repair``). (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
+    frequency from its upper neighbour's state (``repair``). A grid of 40 frequencies or more is
+    swept as two such chains over its halves (``segments``), each from a cold start, which
+    ``workers=2`` runs in two processes with the same result. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
     optimal ``D`` of LFT-like problems is nearly singular, ``cond(D) ~ 1e6``, and the
     first-order BFGS was both simpler and faster to 0.5 %.) Every returned ``upper`` is
     certified: ``X`` is formed in the original coordinates and its smallest eigenvalue must
