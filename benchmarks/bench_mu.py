@@ -246,13 +246,6 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
               + f"; its peaks upper {res_ref.upper.max():.5f}, lower {res_ref.lower.max():.5f}")
     k = res.peak_index
     ku = int(np.argmax(res.upper))
-    print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}, repair={repair}) ==")
-    print(f"time {min(times):.2f} s (min of {rounds} rounds: " + ", ".join(f"{t:.2f}" for t in times)
-          + f" s); {1e3 * min(times) / len(omega):.0f} ms per frequency")
-    if ref is not None:
-        print(f"mussv at {against} (interleaved, its own defaults): {min(ref_times):.2f} s (min of {rounds}: "
-              + ", ".join(f"{t:.2f}" for t in ref_times) + f" s): this one is {min(ref_times) / min(times):.2f}x "
-              f"faster; its peaks upper {res_ref.upper.max():.5f}, lower {res_ref.lower.max():.5f}")
     print(f"upper peak {res.upper[ku]:.5f} at {omega[ku]:.4g} rad/s; lower peak {res.lower[k]:.5f} "
           f"at {omega[k]:.4g} rad/s (gap {100 * (1 - res.lower[k] / res.upper[k]):.1f} % there)")
     gap = 1 - res.lower / np.where(res.upper > 0, res.upper, 1)

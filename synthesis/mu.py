@@ -65,6 +65,7 @@ Lower bound
 
 from __future__ import annotations
 
+import sys
 import warnings
 from dataclasses import dataclass
 from typing import Sequence
@@ -1629,8 +1630,9 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
 
     Notes
     -----
-    Frequencies are processed in the given order and each warm-starts the next, so a sorted
-    grid is fastest. The lower bound is a local optimum; the upper bound is the D-G bound,
+    Frequencies are processed in the given order and each warm-starts the next within a
+    segment (the first frequency of each segment starts cold, and the backward pass does not
+    cross from one segment into the previous one), so a sorted grid is fastest. The lower bound is a local optimum; the upper bound is the D-G bound,
     which is exact for one complex full block, one repeated complex scalar, rank-one ``M``
     and some other cases, and conservative in general.
 
@@ -1649,6 +1651,11 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
 
     S = BlockStructure.from_blk(blk)
     H, w = _frequency_stack(M, omega)
+    # C-contiguous: a segment is then the same memory layout in this process and in a worker
+    # (a pickled view arrives contiguous, and the products would round differently)
+    H = np.ascontiguousarray(H)
+    if H.shape[0] == 0:
+        raise ValueError("mussv: M has no frequencies (an empty (0, n_out, n_in) stack)")
     if H.shape[1:] != (S.n_out, S.n_in):
         n_out, n_in = H.shape[1:]
         raise ValueError(f"mussv: M is {n_out}x{n_in} but blk needs {S.n_out}x{S.n_in} "
@@ -1688,12 +1695,19 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=min(int(workers), n_seg), mp_context=ctx) as ex:
-            parts = []
-            for p in ex.map(_segment_task, tasks):
-                parts.append(p)
-                bar.update(p.upper.size)
+        # fork on Linux (no re-import; the BLAS pools are pthreads, which survive it); elsewhere
+        # the platform's default (spawn on macOS and Windows: fork is unsafe on macOS)
+        ctx = mp.get_context("fork") if sys.platform.startswith("linux") else None
+        with warnings.catch_warnings():
+            # Python >= 3.12 warns on fork from a process with threads (the BLAS pools, tqdm's
+            # monitor): the workers run only numpy/scipy code on their own copies
+            warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks",
+                                    category=DeprecationWarning)
+            with ProcessPoolExecutor(max_workers=min(int(workers), n_seg), mp_context=ctx) as ex:
+                parts = []
+                for p in ex.map(_segment_task, tasks):
+                    parts.append(p)
+                    bar.update(p.upper.size)
     seg = _Segment.join(parts)
     us = _UpperSolver(S)
     ls = _LowerSolver(S)
@@ -1765,7 +1779,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             order = [k for k in np.argsort(-upper, kind="stable")[: max(int(refine), 0)]
                      if upper[k] > low.max() * (1 + tol)]
         else:
-            order = [k for k in np.argsort(-upper) if upper[k] > 0][: max(int(refine), 0)]
+            order = [k for k in np.argsort(-upper, kind="stable") if upper[k] > 0][: max(int(refine), 0)]
             for k in order:
                 if k in states:
                     refine_upper(k)

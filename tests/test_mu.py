@@ -491,13 +491,24 @@ def test_segments_are_independent_cold_chains_and_workers_do_not_change_the_resu
     assert not np.array_equal(two.upper[20:], one.upper[20:])
     # the full defaults in 2 processes: bit for bit the result of 1 (each segment is computed
     # alone, the second pass in the calling process in the same order)
+    # (H is a transposed view: mussv makes it contiguous, so that a segment has the same layout in
+    # this process and in a worker; the residuals differed by 3e-3 relative without that)
     a = mussv(H, blk, max_eval=30, workers=1)
     b = mussv(H, blk, max_eval=30, workers=2)
-    for f in ("upper", "lower", "D_out", "D_in", "G", "certificate"):
-        assert np.array_equal(getattr(a, f), getattr(b, f)), f
-    k = int(np.argmax(a.lower))
-    assert np.array_equal(a.deltas[k], b.deltas[k])
+    for f in ("upper", "lower", "D_out", "D_in", "G", "certificate", "lower_method", "residual"):
+        assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=f == "residual"), f
+    for da, db in zip(a.deltas, b.deltas):
+        assert (da is None and db is None) or np.array_equal(da, db)
+    # the second pass on the joined segments sees the second segment's optimiser states at their
+    # global indices: refining every frequency (refine=40) gives on 20:40 exactly what mussv on
+    # that half alone gives with refine=20 (a state put at the wrong index would resume the
+    # wrong frequency's optimisation)
+    kw = dict(lower=False, repair=False, max_eval=30)
+    assert np.array_equal(mussv(H, blk, segments=2, refine=40, **kw).upper[20:],
+                          mussv(H[20:], blk, segments=1, refine=20, **kw).upper)
     with pytest.raises(ValueError, match="segments must be >= 1"):
         mussv(H, blk, segments=0)
     with pytest.raises(ValueError, match="workers must be >= 1"):
         mussv(H, blk, workers=0)
+    with pytest.raises(ValueError, match="M has no frequencies"):
+        mussv(H[:0], blk)
