@@ -10,8 +10,9 @@ Run as a script (the peer needs the ``bench`` extra: ``pip install -e ".[bench]"
    regularisation on TVC, 36 channels, on :func:`vegasim.robust.mu_grid` (100 log-spaced points,
    omega = 0 and the lightly damped poles), in ``--rounds`` timing rounds (minimum reported; goal
    10 s for 100 frequencies), with ``mussv``'s defaults: ``local_search='peak'``
-   (``--local-search`` for the others) and the backward pass ``repair=True`` (``--no-repair`` for
-   the plain forward sweep).
+   (``--local-search`` for the others), the backward pass ``repair=True`` (``--no-repair`` for
+   the plain forward sweep) and two first-pass segments, timed with ``--workers`` processes
+   (default: 1 and 2, interleaved; the bounds are checked to be identical).
 2. **Peer**: at ``--peer-freqs`` frequencies (the peak of the upper bound, then spread over the
    grid), the same D-G upper bound as an LMI solved by cvxpy + Clarabel with bisection on beta
    (``--peer-rtol``, from ``[0, sigma_max(M)]``), timed against ``mussv`` at the same single
@@ -245,13 +246,6 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
               + f"; its peaks upper {res_ref.upper.max():.5f}, lower {res_ref.lower.max():.5f}")
     k = res.peak_index
     ku = int(np.argmax(res.upper))
-    print(f"\n== {label}: mussv at {len(omega)} frequencies (local_search={local_search!r}, repair={repair}) ==")
-    print(f"time {min(times):.2f} s (min of {rounds} rounds: " + ", ".join(f"{t:.2f}" for t in times)
-          + f" s); {1e3 * min(times) / len(omega):.0f} ms per frequency")
-    if ref is not None:
-        print(f"mussv at {against} (interleaved, its own defaults): {min(ref_times):.2f} s (min of {rounds}: "
-              + ", ".join(f"{t:.2f}" for t in ref_times) + f" s): this one is {min(ref_times) / min(times):.2f}x "
-              f"faster; its peaks upper {res_ref.upper.max():.5f}, lower {res_ref.lower.max():.5f}")
     print(f"upper peak {res.upper[ku]:.5f} at {omega[ku]:.4g} rad/s; lower peak {res.lower[k]:.5f} "
           f"at {omega[k]:.4g} rad/s (gap {100 * (1 - res.lower[k] / res.upper[k]):.1f} % there)")
     gap = 1 - res.lower / np.where(res.upper > 0, res.upper, 1)

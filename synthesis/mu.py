@@ -26,7 +26,9 @@ Upper bound (Fan, Tits & Doyle 1991; Young, Newlin & Doyle 1995)
     point and BFGS matrix, with a cold probe against a stalled warm state (abandoned early when
     clearly losing); if the better run's scalings fail the certificate check, the other run's
     are taken and the grid goes on from them. After the sweep, a backward pass reruns each
-    frequency from its upper neighbour's state (``repair``). (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
+    frequency from its upper neighbour's state (``repair``). A grid of 40 frequencies or more is
+    swept as two such chains over its halves (``segments``), each from a cold start, which
+    ``workers=2`` runs in two processes with the same result. (An SQP on the eigenvalue cluster, Overton-style, was prototyped: the
     optimal ``D`` of LFT-like problems is nearly singular, ``cond(D) ~ 1e6``, and the
     first-order BFGS was both simpler and faster to 0.5 %.) Every returned ``upper`` is
     certified: ``X`` is formed in the original coordinates and its smallest eigenvalue must
@@ -63,6 +65,7 @@ Lower bound
 
 from __future__ import annotations
 
+import sys
 import warnings
 from dataclasses import dataclass
 from typing import Sequence
@@ -1627,8 +1630,9 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
 
     Notes
     -----
-    Frequencies are processed in the given order and each warm-starts the next, so a sorted
-    grid is fastest. The lower bound is a local optimum; the upper bound is the D-G bound,
+    Frequencies are processed in the given order and each warm-starts the next within a
+    segment (the first frequency of each segment starts cold, and the backward pass does not
+    cross from one segment into the previous one), so a sorted grid is fastest. The lower bound is a local optimum; the upper bound is the D-G bound,
     which is exact for one complex full block, one repeated complex scalar, rank-one ``M``
     and some other cases, and conservative in general.
 
@@ -1647,6 +1651,11 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
 
     S = BlockStructure.from_blk(blk)
     H, w = _frequency_stack(M, omega)
+    # C-contiguous: a segment is then the same memory layout in this process and in a worker
+    # (a pickled view arrives contiguous, and the products would round differently)
+    H = np.ascontiguousarray(H)
+    if H.shape[0] == 0:
+        raise ValueError("mussv: M has no frequencies (an empty (0, n_out, n_in) stack)")
     if H.shape[1:] != (S.n_out, S.n_in):
         n_out, n_in = H.shape[1:]
         raise ValueError(f"mussv: M is {n_out}x{n_in} but blk needs {S.n_out}x{S.n_in} "
@@ -1686,12 +1695,19 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=min(int(workers), n_seg), mp_context=ctx) as ex:
-            parts = []
-            for p in ex.map(_segment_task, tasks):
-                parts.append(p)
-                bar.update(p.upper.size)
+        # fork on Linux (no re-import; the BLAS pools are pthreads, which survive it); elsewhere
+        # the platform's default (spawn on macOS and Windows: fork is unsafe on macOS)
+        ctx = mp.get_context("fork") if sys.platform.startswith("linux") else None
+        with warnings.catch_warnings():
+            # Python >= 3.12 warns on fork from a process with threads (the BLAS pools, tqdm's
+            # monitor): the workers run only numpy/scipy code on their own copies
+            warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks",
+                                    category=DeprecationWarning)
+            with ProcessPoolExecutor(max_workers=min(int(workers), n_seg), mp_context=ctx) as ex:
+                parts = []
+                for p in ex.map(_segment_task, tasks):
+                    parts.append(p)
+                    bar.update(p.upper.size)
     seg = _Segment.join(parts)
     us = _UpperSolver(S)
     ls = _LowerSolver(S)
@@ -1763,7 +1779,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
             order = [k for k in np.argsort(-upper, kind="stable")[: max(int(refine), 0)]
                      if upper[k] > low.max() * (1 + tol)]
         else:
-            order = [k for k in np.argsort(-upper) if upper[k] > 0][: max(int(refine), 0)]
+            order = [k for k in np.argsort(-upper, kind="stable") if upper[k] > 0][: max(int(refine), 0)]
             for k in order:
                 if k in states:
                     refine_upper(k)
