@@ -1041,12 +1041,9 @@ def hinfstruct(
             out = [_run_start(prob, ctrl, parts, i, x0, ss) for i, x0, ss in it]
             done = [_boundary_rerun(prob, ctrl, parts, r, g, info) for r, g, info in reruns(out)]
     else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from ._parallel import process_pool
 
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=min(int(workers), int(starts)), mp_context=ctx,
-                                 initializer=_worker_init, initargs=(prob,)) as ex:
+        with process_pool(min(int(workers), int(starts)), initializer=_worker_init, initargs=(prob,)) as ex:
             res_it = ex.map(_worker_start, tasks)
             if progress:
                 from tqdm import tqdm

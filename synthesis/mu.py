@@ -65,7 +65,6 @@ Lower bound
 
 from __future__ import annotations
 
-import sys
 import warnings
 from dataclasses import dataclass
 from typing import Sequence
@@ -1692,22 +1691,13 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         with threadpool_limits(1, "blas"):
             parts = [_sweep_segment(S, Hs, a, tick=bar.update, **o) for S, Hs, a, o in tasks]
     else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from ._parallel import process_pool
 
-        # fork on Linux (no re-import; the BLAS pools are pthreads, which survive it); elsewhere
-        # the platform's default (spawn on macOS and Windows: fork is unsafe on macOS)
-        ctx = mp.get_context("fork") if sys.platform.startswith("linux") else None
-        with warnings.catch_warnings():
-            # Python >= 3.12 warns on fork from a process with threads (the BLAS pools, tqdm's
-            # monitor): the workers run only numpy/scipy code on their own copies
-            warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks",
-                                    category=DeprecationWarning)
-            with ProcessPoolExecutor(max_workers=min(int(workers), n_seg), mp_context=ctx) as ex:
-                parts = []
-                for p in ex.map(_segment_task, tasks):
-                    parts.append(p)
-                    bar.update(p.upper.size)
+        with process_pool(min(int(workers), n_seg)) as ex:
+            parts = []
+            for p in ex.map(_segment_task, tasks):
+                parts.append(p)
+                bar.update(p.upper.size)
     seg = _Segment.join(parts)
     us = _UpperSolver(S)
     ls = _LowerSolver(S)

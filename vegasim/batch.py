@@ -28,11 +28,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import multiprocessing as mp
 import os
 import pathlib
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -479,8 +478,9 @@ def run_batch(mission: Mission | str, cases: Sequence[Mapping[str, Any]], contro
             for c in chunks:
                 collect(_worker_run(mpath, controller, c, keep_history))
         else:
-            ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-            with ProcessPoolExecutor(max_workers=nworkers, mp_context=ctx) as ex:
+            from synthesis._parallel import process_pool
+
+            with process_pool(nworkers) as ex:
                 futs = {ex.submit(_worker_run, mpath, controller, c, keep_history): c for c in chunks}
                 for f in as_completed(futs):
                     try:
