@@ -216,6 +216,10 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
     ref = reference_mussv(against) if against else None
     if ref is not None:
         ref(P[:2] if isinstance(P, np.ndarray) else P, blk, omega[:2], progress=False)   # its NLP build
+    # the reference with the same repair setting where it has one (revisions before the backward
+    # pass have none: their plain sweep is what --no-repair compares with)
+    import inspect
+    ref_kw = {"repair": repair} if ref is not None and "repair" in inspect.signature(ref).parameters else {}
     results = {}
     variants = [("new", w) for w in workers] + ([("ref", None)] if ref is not None else [])
     for i in range(rounds):
@@ -227,7 +231,7 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
                                    workers=w)
                 times[w].append(time.perf_counter() - t0)
             else:
-                res_ref = ref(P, blk, omega, progress=False)
+                res_ref = ref(P, blk, omega, progress=False, **ref_kw)
                 ref_times.append(time.perf_counter() - t0)
     res = results[workers[0]]
     same = all(np.array_equal(r.upper, res.upper) and np.array_equal(r.lower, res.lower) for r in results.values())
@@ -240,7 +244,8 @@ def sweep(P, blk, omega, rounds: int, label: str, local_search: str = "peak", ag
     if len(workers) > 1:
         print(f"bounds with workers={', '.join(map(str, workers))}: {'identical' if same else 'DIFFERENT'}")
     if ref is not None:
-        print(f"mussv at {against} (interleaved, its own defaults, one process): {min(ref_times):.2f} s (min of "
+        print(f"mussv at {against} (interleaved, one process, "
+              + (f"repair={repair}" if ref_kw else "its defaults") + f"): {min(ref_times):.2f} s (min of "
               f"{rounds}: " + ", ".join(f"{t:.2f}" for t in ref_times) + " s): this one is "
               + ", ".join(f"{min(ref_times) / min(times[w]):.2f}x faster with workers={w}" for w in workers)
               + f"; its peaks upper {res_ref.upper.max():.5f}, lower {res_ref.lower.max():.5f}")
