@@ -23,6 +23,7 @@ the gains move.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control
@@ -568,13 +569,19 @@ class Evaluator:
             spk = s1
         return Peaks(wpk, spk, g)
 
-    def _refine(self, cl: ClosedLoop, lo, mid, hi, prev):
+    def _refine(self, cl: ClosedLoop, lo, mid, hi, prev, scalar: bool | None = None):
         """Peak of ``sigma_max`` over ``[lo, hi]`` (log w) next to the grid maximum at ``mid``:
         regula falsi (Illinois) on the slope ``d sigma / d log w``. The bracket is
         ``prev -+ 1e-4`` when a peak of the previous evaluation (``prev``, log w, ``nan`` if none)
         lies in ``[lo, hi]`` and the slope changes sign across it (the peak moves little between
         two evaluations: two or three iterations), else the half of ``[lo, hi]`` that the slope's
-        sign at ``mid`` selects. Returns the best frequencies and values found."""
+        sign at ``mid`` selects. Returns the best frequencies and values found.
+
+        A single peak (the usual case) runs the same steps on Python floats
+        (:meth:`_refine_one`, the same operations in the same order, so the same iterates to the
+        last bit; ``scalar=False`` forces the array version, for the tests): the bookkeeping of
+        the array version is some forty numpy calls of a few microseconds each, more than its
+        five slope evaluations."""
         m = lo.size
 
         if cl.modal and cl.pt.n:
@@ -597,6 +604,8 @@ class Evaluator:
                 s1, u1, v1 = _triplet_svd(T)
                 return s1, sl(u1, v1)
 
+        if m == 1 and scalar is not False:
+            return self._refine_one(val_slope, float(lo[0]), float(mid[0]), float(hi[0]), float(prev[0]))
         warm = np.isfinite(prev) & (prev > lo) & (prev < hi)
         wl = np.clip(prev - 1e-4, lo, hi)
         wh = np.clip(prev + 1e-4, lo, hi)
@@ -693,3 +702,73 @@ class Evaluator:
             da[jn] = np.where(side[jn] == -1, 0.5 * da[jn], da[jn])
             side[jn] = -1
         return np.exp(best_u), best_s
+
+    def _refine_one(self, val_slope, lo: float, mid: float, hi: float, prev: float):
+        """:meth:`_refine` for one peak, on Python floats: the same steps, operations and slope
+        evaluations (the same points, batched alike) as the array version, so the same result to
+        the last bit (IEEE arithmetic; no division by zero: the guarded ones have nonzero
+        denominators, ``da > 0 > db`` in the loop)."""
+
+        def clip(v, a, b):  # np.clip: min(max(v, a), b), NaN propagated
+            return min(max(v, a), b)
+
+        def evals(*us):
+            s, d = val_slope(np.array(us))
+            return [float(v) for v in s], [float(v) for v in d]
+
+        best = [-np.inf, mid]
+
+        def keep(ss, uu):
+            for sv, uv in zip(ss, uu):
+                if sv > best[0]:
+                    best[0], best[1] = sv, uv
+
+        lost = False
+        if math.isfinite(prev) and lo < prev < hi:  # warm bracket
+            wl, wh = clip(prev - 1e-4, lo, hi), clip(prev + 1e-4, lo, hi)
+            (sa, sb), (dwa, dwb) = evals(wl, wh)
+            a, b, da, db = wl, wh, dwa, dwb
+            keep((sa, sb), (wl, wh))
+            if not (dwa > 0 and dwb < 0):  # the peak moved out of the small bracket: extrapolate
+                ue = wl - dwa * (wh - wl) / (dwb - dwa) if dwb != dwa else prev
+                ue = clip(ue if math.isfinite(ue) else prev, lo, hi)
+                el, eh = clip(ue - 1e-4, lo, hi), clip(ue + 1e-4, lo, hi)
+                sE, dE = evals(el, eh)
+                keep(sE, (el, eh))
+                if dE[0] > 0 and dE[1] < 0:
+                    a, b, da, db = el, eh, dE[0], dE[1]
+                else:
+                    lost = True
+        else:
+            lost = True
+        if lost:  # cold bracket: the half of [lo, hi] that the slope at mid selects
+            (sl, sm, sh), (dl, dm, dh) = evals(lo, mid, hi)
+            keep((sl, sm, sh), (lo, mid, hi))
+            if dm > 0:
+                a, b, da, db = mid, hi, dm, dh
+            else:
+                a, b, da, db = lo, mid, dl, dm
+        active = da > 0 and db < 0
+        side = 0
+        for _ in range(self.PEAK_ITER):
+            # the stopping rules of the array version (see there)
+            if not (active and (b - a) > 1e-7):
+                break
+            u = (a * db - b * da) / (db - da)
+            width = b - a
+            u = clip(u, a + 1e-3 * width, b - 1e-3 * width)
+            (su,), (du,) = evals(u)
+            if abs(du) * width / abs(db - da) < 1e-7:
+                active = False
+            keep((su,), (u,))
+            if du > 0:
+                a, da = u, du
+                if side == 1:
+                    db = 0.5 * db
+                side = 1
+            else:
+                b, db = u, du
+                if side == -1:
+                    da = 0.5 * da
+                side = -1
+        return np.exp(np.array([best[1]])), np.array([best[0]])

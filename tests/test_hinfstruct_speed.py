@@ -187,3 +187,41 @@ def test_affine_controller_map_matches_casadi():
             x = rng.standard_normal(cc.nx)
             ref = np.array(cc._fun(x)[0], float).reshape(cc.shape)
             np.testing.assert_allclose(cc.K(x), ref, rtol=1e-14, atol=1e-14 * np.max(np.abs(ref)))
+
+
+def test_single_peak_refinement_is_bit_identical_to_the_array_version():
+    """The scalar refinement of one peak (:meth:`Evaluator._refine_one`) runs the same steps as the
+    array version on the same points: oracle the array version itself (``scalar=False``), and the
+    results must agree exactly (no tolerance: the claim is the same floating-point operations),
+    for cold starts, warm brackets that hold the peak, warm ones it left (extrapolated, or a cold
+    start after all), on both response branches (modal form and solves)."""
+    hs = sys.modules["synthesis.hinfstruct"]
+    from synthesis._hinfeval import Evaluator, augment, partition
+    from synthesis.tunable import compile_controller
+
+    P = _plant()
+    block = hs._static_block(2, 2, None, None, None)
+    ctrl = compile_controller(block, 2, 2, auto_gain_scale(P, 2, 2))
+    ev = Evaluator([augment(partition(P, 2, 2, balance=True), 0)], ctrl, hs.default_grid([P]))
+    rng = np.random.default_rng(5)
+    lw = np.log(ev.omega[1:-1])
+    n_cases = 0
+    for _ in range(40):
+        x = 0.3 * rng.standard_normal(ctrl.nx)
+        cl = ev.closed_loops(ctrl.K(x))[0]
+        if cl.alpha >= 0:
+            continue
+        sg = sigma_max_of(cl.response(ev.omega[1:-1])[0])
+        inner = np.flatnonzero((sg[1:-1] >= sg[:-2]) & (sg[1:-1] >= sg[2:])) + 1
+        for modal in (cl.modal, False):
+            cl.modal = modal
+            for c in inner:
+                lo, mid, hi = lw[c - 1:c], lw[c:c + 1], lw[c + 1:c + 2]
+                # cold; warm next to the grid maximum; warm anywhere in the bracket
+                for prev in [np.nan, lw[c] + 1e-6, *rng.uniform(lw[c - 1], lw[c + 1], 3)]:
+                    pv = np.array([prev])
+                    w1, s1 = ev._refine(cl, lo, mid, hi, pv)
+                    w2, s2 = ev._refine(cl, lo, mid, hi, pv, scalar=False)
+                    assert np.array_equal(w1, w2) and np.array_equal(s1, s2), (prev, w1 - w2, s1 - s2)
+                    n_cases += 1
+    assert n_cases >= 100
