@@ -911,7 +911,8 @@ def hinfstruct(
         ``tol``; the better of the two is kept (the certified one, then the one meeting the hard
         goals; between equals, the re-run only if it is lower by more than ``tol``). Default :func:`default_boundary_margin`
         of the plants (``1e-4`` times the largest nonzero open-loop pole magnitude, at most
-        ``0.1`` times the smallest); ``0`` (or a value ``<= stability_margin``): no re-run.
+        ``0.1`` times the smallest); ``0`` (or any value below ``10 * stability_margin``, where the
+        re-run would barely differ from the first run): no re-run.
     stab_retries : int
         Attempts of the stabilising phase per start.
     max_iter : int
