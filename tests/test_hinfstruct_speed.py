@@ -130,10 +130,8 @@ def _plant():
     return control.ss(A, B, C, D)
 
 
-def test_screening_bound_is_below_the_full_evaluation():
-    """The screen of a line-search trial point sees the largest *sampled* value of each plant,
-    a lower bound on its largest refined peak (oracle: the full evaluation at the same point);
-    screened out, the adapter returns a bound-only point whose merit is at most the full one."""
+def _static_evaluator():
+    """hinfstruct's module, a static 2x2 gain and its :class:`Evaluator` on :func:`_plant`."""
     hs = sys.modules["synthesis.hinfstruct"]
     from synthesis._hinfeval import Evaluator, augment, partition
     from synthesis.tunable import compile_controller
@@ -142,6 +140,14 @@ def test_screening_bound_is_below_the_full_evaluation():
     block = hs._static_block(2, 2, None, None, None)
     ctrl = compile_controller(block, 2, 2, auto_gain_scale(P, 2, 2))
     ev = Evaluator([augment(partition(P, 2, 2, balance=True), 0)], ctrl, hs.default_grid([P]))
+    return hs, ctrl, ev
+
+
+def test_screening_bound_is_below_the_full_evaluation():
+    """The screen of a line-search trial point sees the largest *sampled* value of each plant,
+    a lower bound on its largest refined peak (oracle: the full evaluation at the same point);
+    screened out, the adapter returns a bound-only point whose merit is at most the full one."""
+    hs, ctrl, ev = _static_evaluator()
     rng = np.random.default_rng(2)
     checked = 0
     for _ in range(30):
@@ -195,14 +201,7 @@ def test_single_peak_refinement_is_bit_identical_to_the_array_version():
     results must agree exactly (no tolerance: the claim is the same floating-point operations),
     for cold starts, warm brackets that hold the peak, warm ones it left (extrapolated, or a cold
     start after all), on both response branches (modal form and solves)."""
-    hs = sys.modules["synthesis.hinfstruct"]
-    from synthesis._hinfeval import Evaluator, augment, partition
-    from synthesis.tunable import compile_controller
-
-    P = _plant()
-    block = hs._static_block(2, 2, None, None, None)
-    ctrl = compile_controller(block, 2, 2, auto_gain_scale(P, 2, 2))
-    ev = Evaluator([augment(partition(P, 2, 2, balance=True), 0)], ctrl, hs.default_grid([P]))
+    hs, ctrl, ev = _static_evaluator()
     rng = np.random.default_rng(5)
     lw = np.log(ev.omega[1:-1])
     n_cases = 0
