@@ -304,6 +304,12 @@ def _norm(x: np.ndarray) -> float:
     return np.sqrt(x.dot(x))
 
 
+def _fro(X: np.ndarray) -> float:
+    """Frobenius norm by one BLAS dot (where the rounding of :func:`_norm` need not be matched:
+    the conditioning test of :meth:`_UpperSolver._ill_conditioned`)."""
+    return float(np.sqrt(np.vdot(X, X).real))
+
+
 def _lower_inverse(L: np.ndarray, I: np.ndarray) -> np.ndarray:
     """``L^-1`` for a C-ordered complex lower-triangular ``L``: the LAPACK call scipy's
     ``solve_triangular(L, I, lower=True)`` makes (``trtrs`` on the transposed system, the same
@@ -609,10 +615,9 @@ class _UpperSolver:
         """``cond(L) > 1e5`` (``cond(D) > 1e10``, Frobenius estimate): the pencil would be
         evaluated with a relative error near ``eps cond(D)``, so such steps are refused (the
         certificate check would reject the result anyway)."""
-        fro = lambda X: np.sqrt(np.vdot(X, X).real)
-        c = fro(L_in) * fro(Li_in)
+        c = _fro(L_in) * _fro(Li_in)
         if not self.square:
-            c = max(c, fro(L_out) * fro(Li_out))
+            c = max(c, _fro(L_out) * _fro(Li_out))
         return c > self._COND_MAX * np.sqrt(L_in.shape[0])
 
     def lam_max(self, x: np.ndarray, Mt: np.ndarray) -> tuple[float, np.ndarray]:
@@ -1402,11 +1407,10 @@ SEGMENT_MIN_FREQS = 20
 
 @dataclass
 class _Segment:
-    """The per-frequency results of a sweep over the frequencies ``lo:lo + n`` (arrays indexed
-    from 0 here, by the global frequency index in ``states``); :meth:`join` puts segments end
-    to end, and the second pass of :func:`mussv` keeps working on the joined one."""
+    """The per-frequency results of a sweep over consecutive frequencies (arrays indexed from
+    the segment's first frequency, ``states`` by the global frequency index); :meth:`join` puts
+    segments end to end, and the second pass of :func:`mussv` keeps working on the joined one."""
 
-    lo: int
     upper: np.ndarray
     low: np.ndarray
     cert: np.ndarray
@@ -1424,8 +1428,8 @@ class _Segment:
     starts: list
 
     @classmethod
-    def empty(cls, S: BlockStructure, lo: int, nw: int) -> "_Segment":
-        return cls(lo, np.zeros(nw), np.zeros(nw), np.empty(nw, dtype=object),
+    def empty(cls, S: BlockStructure, nw: int) -> "_Segment":
+        return cls(np.zeros(nw), np.zeros(nw), np.empty(nw, dtype=object),
                    np.empty(nw, dtype=object), np.full(nw, np.nan), [None] * nw,
                    np.zeros((nw, S.n_out, S.n_out), complex), np.zeros((nw, S.n_in, S.n_in), complex),
                    np.zeros((nw, S.n_in, S.n_out), complex), np.zeros(nw, bool), {},
@@ -1440,7 +1444,7 @@ class _Segment:
         states = {}
         for p in parts:
             states.update(p.states)
-        return cls(0, cat("upper"), cat("low"), cat("cert"), cat("lmeth"), cat("resid"), lst("deltas"),
+        return cls(cat("upper"), cat("low"), cat("cert"), cat("lmeth"), cat("resid"), lst("deltas"),
                    cat("D_out"), cat("D_in"), cat("G"), cat("solved"), states, lst("frames"),
                    lst("best_c"), lst("osb"), lst("starts"))
 
@@ -1471,7 +1475,7 @@ def _sweep_segment(S: BlockStructure, H: np.ndarray, lo: int, *, tol: float, max
     us = _UpperSolver(S)
     ls = _LowerSolver(S)
     nw = H.shape[0]
-    seg = _Segment.empty(S, lo, nw)
+    seg = _Segment.empty(S, nw)
     upper, cert, lmeth, frames, best_c, osb, starts = seg.upper, seg.cert, seg.lmeth, seg.frames, seg.best_c, seg.osb, seg.starts
     states: list = [None] * nw
     warm = None
@@ -1679,7 +1683,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
         raise ValueError(f"mussv: segments must be >= 1, got {segments}")
     if int(workers) < 1:
         raise ValueError(f"mussv: workers must be >= 1, got {workers}")
-    n_seg = min(n_seg, max(nw, 1))
+    n_seg = min(n_seg, nw)
     edges = np.linspace(0, nw, n_seg + 1).round().astype(int)
     from tqdm.auto import tqdm
     # default: a bar for 20 or more frequencies, on a terminal only (tqdm's disable=None)
@@ -1706,8 +1710,7 @@ def mussv(M, blk, omega: np.ndarray | None = None, *, tol: float = 3e-3, max_eva
     D_out, D_in, G = seg.D_out, seg.D_in, seg.G
     states, solved, frames, best_c, osb, starts = seg.states, seg.solved, seg.frames, seg.best_c, seg.osb, seg.starts
 
-    def keep(k, c):
-        seg.keep_lower(k, c)
+    keep = seg.keep_lower
 
     def keep_upper(k, lam, sc, v, nM) -> bool:
         return seg.keep_upper(us, k, H[k], lam, sc, v, nM)
