@@ -106,3 +106,25 @@ def test_boundary_reruns_are_skipped_when_two_starts_agree():
     assert res.success and not any("re-run" in s.status for s in res.starts)
     g = sorted(s.gamma for s in res.starts)
     assert g[1] <= g[0] * (1 + 1e-3)
+
+
+def test_cost_model_splits_the_time_without_changing_the_result():
+    """``benchmarks/compleib/cost_model.py`` (the evidence for the speed goal's reach): its timers
+    leave hinfstruct's result bit-identical and are removed afterwards; the parts it times lie
+    outside the evaluations, so that they add up to no more than the time without them."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import cost_model
+
+    from synthesis import _hinfeval
+
+    evaluate = _hinfeval.Evaluator.evaluate
+    pr = problems.load("AC4")
+    row = cost_model.run("AC4", 5, 0)
+    assert _hinfeval.Evaluator.evaluate is evaluate  # wrappers removed
+    assert row["gamma"] == hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0).gamma  # bit-identical
+    # every SQP iteration evaluates its trial point at least once; the peer evaluates its norm
+    assert row["n_eval"] >= row["iterations"] > 0 and row["n_hinf"] >= row["peer_iterations"] > 0
+    assert 0 < row["t_eval"] < row["t"] and 0 < row["t_hinf"] < row["t_peer"]
+    parts = sum(row[f"t_{k}"] for k in ("qp", "bfgs", "stabilise", "certify", "hinf_norm"))
+    assert 0 < parts <= row["t"] - row["t_eval"]
+    assert row["gamma_peer"] == pytest.approx(0.935467, rel=1e-5)  # the logged peer's best (BEST_KNOWN)

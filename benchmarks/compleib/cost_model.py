@@ -37,11 +37,14 @@ sys.path.insert(0, str(HERE.parent))
 
 
 class _Timer:
-    """Wrap ``owner.name`` so that its calls are counted and timed."""
+    """Count and time the calls of ``owner.name`` while installed (:meth:`install`, :meth:`remove`)."""
 
     def __init__(self, owner, name: str):
         self.n, self.t = 0, 0.0
-        f = getattr(owner, name)
+        self.owner, self.name, self.f = owner, name, getattr(owner, name)
+
+    def install(self) -> None:
+        f = self.f
 
         def timed(*args, **kw):
             t0 = time.perf_counter()
@@ -51,26 +54,22 @@ class _Timer:
                 self.t += time.perf_counter() - t0
                 self.n += 1
 
-        setattr(owner, name, timed)
+        setattr(self.owner, self.name, timed)
+
+    def remove(self) -> None:
+        setattr(self.owner, self.name, self.f)
 
 
 def run(name: str, starts: int, seed: int) -> dict:
-    from bench_compleib import _pin_one_thread, _verified_norm
-
-    _pin_one_thread()
-    import numpy as np
+    """Both methods on one problem with their parts timed (the wrappers removed afterwards)."""
+    import importlib
 
     import peer as peer_mod
     import problems
-    from synthesis import _hinfeval
-    from synthesis.hinfstruct import auto_gain_scale
-
-    import importlib
-
-    from synthesis import _minimax
+    from bench_compleib import _verified_norm
+    from synthesis import _hinfeval, _minimax
 
     hs_mod = importlib.import_module("synthesis.hinfstruct")  # the module (the package exports the function)
-
     pr = problems.load(name)
     ours = _Timer(_hinfeval.Evaluator, "evaluate")
     # the rest of hinfstruct's time, by part (module globals, looked up at each call)
@@ -78,13 +77,20 @@ def run(name: str, starts: int, seed: int) -> dict:
              "stabilise": _Timer(hs_mod, "_stabilise"), "certify": _Timer(hs_mod, "_exact_fast"),
              "hinf_norm": _Timer(hs_mod, "hinf_norm")}
     p_h, p_a = _Timer(peer_mod._Loop, "hinf"), _Timer(peer_mod._Loop, "abscissa")
-    t0 = time.perf_counter()
-    r = hs_mod.hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=starts, seed=seed)
-    t_ours = time.perf_counter() - t0
-    sc = auto_gain_scale(pr.P, pr.nmeas, pr.ncon)
-    t0 = time.perf_counter()
-    out = [peer_mod.hifoo_bfgs(pr.P, pr.nmeas, pr.ncon, s.K0, sc) for s in r.starts]
-    t_peer = time.perf_counter() - t0
+    timers = [ours, *parts.values(), p_h, p_a]
+    for tm in timers:
+        tm.install()
+    try:
+        t0 = time.perf_counter()
+        r = hs_mod.hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=starts, seed=seed)
+        t_ours = time.perf_counter() - t0
+        sc = hs_mod.auto_gain_scale(pr.P, pr.nmeas, pr.ncon)
+        t0 = time.perf_counter()
+        out = [peer_mod.hifoo_bfgs(pr.P, pr.nmeas, pr.ncon, s.K0, sc) for s in r.starts]
+        t_peer = time.perf_counter() - t0
+    finally:
+        for tm in timers:
+            tm.remove()
     g_peer = min(_verified_norm(pr, o.K, o.gamma) for o in out)  # as bench_compleib (untimed)
     return dict(problem=name, nx=pr.nx, n_k=int(sc.size), t=t_ours, gamma=float(r.gamma),
                 iterations=int(sum(s.iterations for s in r.starts)), n_eval=ours.n, t_eval=ours.t,
@@ -94,6 +100,9 @@ def run(name: str, starts: int, seed: int) -> dict:
 
 
 def _job(args):
+    from bench_compleib import _pin_one_thread
+
+    _pin_one_thread()  # in the worker process only
     return run(*args)
 
 
