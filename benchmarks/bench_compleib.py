@@ -130,13 +130,18 @@ def _fmt(x, w=11):
     return f"{x:{w}.6g}"
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_run_args(ap: argparse.ArgumentParser) -> None:
+    """The problem selection and run options shared with ``compleib/cost_model.py``."""
     ap.add_argument("--max-states", type=int, default=60)
     ap.add_argument("--problems", nargs="*", default=None)
     ap.add_argument("--starts", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=1, help="problems run at a time (one core each)")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_run_args(ap)
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--reference", type=pathlib.Path, nargs="*",
                     default=[HERE / "compleib" / "issue10_values.json", HERE / "compleib" / "verified.json"],

@@ -107,12 +107,10 @@ def _job(args):
 
 
 def main(argv=None) -> None:
+    from bench_compleib import add_run_args
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--max-states", type=int, default=60)
-    ap.add_argument("--problems", nargs="*", default=None)
-    ap.add_argument("--starts", type=int, default=5)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--jobs", type=int, default=1, help="problems run at a time (one core each)")
+    add_run_args(ap)
     ap.add_argument("--csv", type=pathlib.Path, default=None)
     a = ap.parse_args(argv)
 
