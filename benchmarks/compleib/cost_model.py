@@ -128,8 +128,8 @@ def main(argv=None) -> None:
     rows = []
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:
         for row in ex.map(_job, [(n, a.starts, a.seed) for n in names]):
-            n_pe = row["n_hinf"] + row["n_abs"]
-            t_pe = row["t_hinf"] + row["t_abs"]
+            n_pe = row["n_eval_peer"] = row["n_hinf"] + row["n_abs"]
+            t_pe = row["t_eval_peer"] = row["t_hinf"] + row["t_abs"]
             row["ms_eval"] = 1e3 * row["t_eval"] / max(row["n_eval"], 1)
             row["ms_eval_peer"] = 1e3 * t_pe / max(n_pe, 1)
             row["floor"] = row["t"] - row["t_eval"]
@@ -158,10 +158,9 @@ def main(argv=None) -> None:
           + ", ".join(f"{share((df.t / f < df.t_peer) & g_ok)} at f = {f}" for f in (2, 4, 8, 16)))
     print(f"median ms per evaluation: hinfstruct {df.ms_eval.median():.3f}, peer {df.ms_eval_peer.median():.3f} "
           f"(ratio per problem: median {(df.ms_eval / df.ms_eval_peer).median():.2f})")
-    print(f"evaluations: hinfstruct / peer per problem median {(df.n_eval / (df.n_hinf + df.n_abs)).median():.2f}; "
+    print(f"evaluations: hinfstruct / peer per problem median {(df.n_eval / df.n_eval_peer).median():.2f}; "
           f"iterations median {(df.iterations / df.peer_iterations.clip(lower=1)).median():.2f}")
-    print(f"share of time in evaluations: hinfstruct median {100 * (df.t_eval / df.t).median():.1f} %, "
-          f"peer {100 * ((df.t_hinf + df.t_abs) / df.t_peer).median():.1f} %")
+    print(f"the peer's share of time in its evaluations: median {100 * (df.t_eval_peer / df.t_peer).median():.1f} %")
     rest = ["qp", "bfgs", "stabilise", "certify", "hinf_norm"]
     other = df.floor - sum(df[f"t_{k}"] for k in rest)
     print("hinfstruct's time by part, median share over the problems: evaluations "
