@@ -49,7 +49,7 @@ _UNITS = {
     "-": 1.0, "m": 1.0, "km": 1e3, "kg": 1.0, "t": 1e3, "s": 1.0, "ms": 1e-3, "N": 1.0, "kN": 1e3,
     "MN": 1e6, "N s": 1.0, "kg m^2": 1.0, "rad": 1.0, "deg": math.pi / 180, "rad/s": 1.0,
     "deg/s": math.pi / 180, "Hz": 1.0, "m/s": 1.0, "m/s^2": 1.0, "dB": 1.0, "Pa": 1.0, "kPa": 1e3,
-    "kg/s": 1.0, "1/rad": 1.0, "kPa deg": 1e3 * math.pi / 180, "Pa rad": 1.0,
+    "kg/s": 1.0, "1/rad": 1.0, "1/rad/m": 1.0, "kPa deg": 1e3 * math.pi / 180, "Pa rad": 1.0,
     "kg^-0.5": 1.0, "kg^-0.5/m": 1.0,
     "kg/m^3": 1.0, "MPa": 1e6, "GPa": 1e9, "bar": 1e5, "N m^2": 1.0, "N/m": 1.0, "N m": 1.0,
 }
@@ -146,6 +146,13 @@ _TABLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "aero": (("mach", "CA", "CN_alpha", "x_cp"), ("CN_alpha",)),
     "bending": (("t",), ()),  # mode columns checked separately
     "qalpha_envelope": (("mach", "qalpha_max"), ("qalpha_max",)),
+}
+# tables a mission folder may hold besides those of ``[mission] tables`` (read by the modules that
+# use them, not by :func:`load_mission`): the outline and the normal-force distribution of
+# :mod:`vegasim.mission._aero`
+_AUX_TABLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "outline": (("x", "radius"), ()),
+    "aero_distribution": (("x_fwd", "x_aft", "dcn_fwd", "dcn_aft"), ()),
 }
 _MODE_COLS = ("omega", "zeta", "psi_pvp", "dpsi_pvp", "psi_ins", "dpsi_ins")
 
@@ -374,7 +381,7 @@ _HEADER = re.compile(r"^#\s*([^:\[]+?)\s*(?:\[([^\]]*)\])?\s*:\s*(.+)$")
 
 
 def _read_table(path: pathlib.Path, name: str, n_modes: int | None = None) -> Table:
-    required, positive = _TABLES[name]
+    required, positive = {**_TABLES, **_AUX_TABLES}[name]
     if not path.is_file():
         raise MissionError(f"{path}: table '{name}' not found")
     docs: list[tuple[list[str], str | None, str]] = []
@@ -448,8 +455,8 @@ def read_table(path: str | pathlib.Path, name: str) -> Table:
     path : str or pathlib.Path
         The CSV file.
     name : str
-        The table it holds: ``thrust``, ``mass_properties``, ``aero``, ``bending`` or
-        ``qalpha_envelope`` (its required columns and checks).
+        The table it holds: ``thrust``, ``mass_properties``, ``aero``, ``bending``,
+        ``qalpha_envelope``, ``outline`` or ``aero_distribution`` (its required columns and checks).
 
     Returns
     -------
@@ -466,8 +473,8 @@ def read_table(path: str | pathlib.Path, name: str) -> Table:
         ``# column [unit]: source`` line or non-physical, or the first column does not increase
         strictly (the message names the file and the field).
     """
-    if name not in _TABLES:
-        raise ValueError(f"unknown table '{name}' (known: {', '.join(_TABLES)})")
+    if name not in _TABLES and name not in _AUX_TABLES:
+        raise ValueError(f"unknown table '{name}' (known: {', '.join([*_TABLES, *_AUX_TABLES])})")
     return _read_table(pathlib.Path(path), name)
 
 

@@ -13,7 +13,8 @@ writes is registered in ``derived.json`` with the inputs it came from
 ``qalpha_envelope.csv`` from the structural allowables of the stack along the nominal
 ascent (:func:`vegasim.loads.derive_qalpha_envelope_table`); the three stack tables by
 :func:`vegasim.loads.derive_structural_tables`, what ``vega mission --derive`` runs.
-``aero.csv`` is written by hand (see its header).
+``aero.csv`` and ``aero_distribution.csv`` come from ``outline.csv``
+(:func:`vegasim.mission.derive_aero_tables`, slender-body theory) with the axial force below.
 
 This is the "derived: how" of the mission data: a user describing another launcher
 edits mission.toml and the constants below, or writes the CSVs by any other means.
@@ -53,6 +54,22 @@ tc = derive_thrust_table(HERE, t_knots, shape, "P80 thrust-time curve (vacuum) a
 s, isp_eff = tc.scale, tc.isp_eff
 
 print(f"thrust scale {s:.4f}, Isp_eff {isp_eff:.1f} s")
+
+# --------------------------------------------------------------------------- aerodynamics
+# CN_alpha, x_cp and the normal-force distribution from outline.csv (slender-body theory,
+# vegasim.mission.derive_aero_tables: aero.csv and aero_distribution.csv). The outline gives no
+# axial force: CA versus Mach is the power-off axial force of a slender solid launcher's
+# Missile-DATCOM deck (Zipfel, CADAC ROCKET6G aero_deck_SLV.asc, Mach 0.05 read as 0), a shape
+# reference for VEGA (estimate), the same numbers as the former hand-written aero.csv.
+from vegasim.mission import derive_aero_tables  # noqa: E402
+
+AERO_MACH = [0.0, 0.6, 0.8, 0.95, 1.05, 1.2, 1.6, 2.0, 3.0, 4.5, 6.0]
+AERO_CA = [0.230, 0.248, 0.493, 0.778, 0.971, 1.043, 0.677, 0.575, 0.497, 0.439, 0.398]
+deck, dist = derive_aero_tables(HERE, AERO_MACH, AERO_CA,
+                                "Missile-DATCOM deck of Zipfel's three-stage solid launcher (CADAC ROCKET6G "
+                                "aero_deck_SLV.asc, power off), a shape reference for a slender solid launcher "
+                                "(estimate for VEGA); Mach 0.05 read as 0; set in derive_tables.py", by=BY)
+print(f"aero: CN_alpha {dist.cn_alpha:.3f} /rad, x_cp {dist.x_cp:.3f} m")
 
 # ------------------------------------------------- mass properties, bending modes, Qalpha envelope
 # One mass model (vegasim.stack: stack.csv, stack_items.csv, mission.toml [structure])
