@@ -1,8 +1,9 @@
 """Loads of the trimmed vehicle and the Qalpha envelope (vegasim.loads).
 
 Oracles: a hand calculation written here from the raw mission files (stack.csv,
-stack_items.csv, mission.toml, thrust.csv, aero.csv, parsed with csv/tomllib) at two Mach
-numbers; limiting cases with closed forms (no inertia relief: the aerodynamic moment alone;
+stack_items.csv, mission.toml, thrust.csv, outline.csv, parsed with csv/tomllib: the normal force
+integrated numerically along the outline, the walls from their mass and construction, NASA
+SP-8007's knock-downs and interaction formula typed in from the report) at two Mach numbers; limiting cases with closed forms (no inertia relief: the aerodynamic moment alone;
 CP at the CG of a uniform rod: M(L/2) = -N L/8); the equilibrium of the free-free trimmed
 vehicle (the moment vanishes at both ends); the bundled table against a regeneration.
 """
@@ -63,24 +64,54 @@ def _hand(mission, t):
     tr = vegasim.nominal_trajectory(mission)
     ti = tr.index.to_numpy()
     mach, acc, D = (float(np.interp(t, ti, tr[c].to_numpy())) for c in ("mach", "acc", "D"))
-    aero = _rows(folder / "aero.csv")
-    am = np.array([float(r["mach"]) for r in aero])
-    cn = float(np.interp(mach, am, [float(r["CN_alpha"]) for r in aero]))
-    x_cp = float(np.interp(mach, am, [float(r["x_cp"]) for r in aero]))
-    N = math.pi * v("geometry", "diameter") ** 2 / 4 * cn
+    # the normal force along the outline, (2/S_ref) dS/dx per unit CN, integrated numerically frustum
+    # by frustum (the integrands are polynomials of degree 2: 2001 trapezoid points are within 1e-7)
+    s_ref = math.pi * v("geometry", "diameter") ** 2 / 4
+    ol = _rows(folder / "outline.csv")
+    ox, orad = np.array([float(r["x"]) for r in ol]), np.array([float(r["radius"]) for r in ol])
+    fr = [np.linspace(ox[k], ox[k + 1], 2001) for k in range(len(ox) - 1)]
+    dSdx = [np.gradient(math.pi * np.interp(u, ox, orad) ** 2, u) for u in fr]
+
+    def aero_ahead(x):  # (2 int dS/ds (x - s) ds, frontal area ahead) over s < x
+        mom = front = 0.0
+        for u, g in zip(fr, dSdx):
+            k = u <= x
+            if k.sum() > 1:
+                mom += 2 * np.trapezoid(g[k] * (x - u[k]), u[k])
+                if g[k][0] > 0:
+                    front += np.trapezoid(g[k], u[k])
+        return mom, front
+
+    N = 2 * math.pi * orad[-1] ** 2                       # S_ref CN_alpha = 2 S_base
+    mom_all, front_all = aero_ahead(ox[-1])
+    x_cp = ox[-1] - mom_all / N
     F = N * (x_cg - x_cp) / (x_pvp - x_cg)
     a = (N + F) / m
     fos, p_c = v("structure", "ultimate_factor"), v("structure", "chamber_pressure")
     ratio = float(np.interp(t, tt, Tv)) / Tv.max()
+    nu = 0.3
 
     best = (math.inf, None)
     for s in segs:
         if not s["sigma_c"]:
             continue
-        R, tw, E, sc = (float(s["radius"]), float(s["thickness"]), float(s["E"]) * 1e9, float(s["sigma_c"]) * 1e6)
-        s_cl = E * tw / (R * math.sqrt(3 * (1 - 0.3**2)))
-        gamma = 1 - 0.901 * (1 - math.exp(-math.sqrt(R / tw) / 16))
-        n_allow = min(gamma * s_cl, sc) * tw / fos
+        R, E, sc = float(s["radius"]), float(s["E"]) * 1e9, float(s["sigma_c"]) * 1e6
+        L = float(s["x_aft"]) - float(s["x_fwd"])
+        if s.get("wall") == "sandwich":
+            areal = float(s["wall_mass"]) / (2 * math.pi * R * L)
+            tf = (areal - float(s["core_depth"]) * float(s["core_density"])) / (2 * float(s["wall_density"]))
+            h = float(s["core_depth"]) + tf
+            n_cl = 2 * E * tf * h / (R * math.sqrt(1 - nu**2))           # SP-8007 sandwich
+            phi = math.sqrt(R / (h / (2 * math.sqrt(1 - nu**2)))) / 29.8
+            n_mat = 2 * tf * sc
+        else:
+            tw = (float(s["wall_mass"]) / (float(s["wall_density"]) * 2 * math.pi * R * L)
+                  if s.get("wall") == "monolithic" else float(s["thickness"]))
+            n_cl = E * tw**2 / (R * math.sqrt(3 * (1 - nu**2)))
+            phi = math.sqrt(R / tw) / 16
+            n_mat = sc * tw
+        P_allow = 2 * math.pi * R * min((1 - 0.901 * (1 - math.exp(-phi))) * n_cl, n_mat) / fos
+        M_allow = math.pi * R**2 * min((1 - 0.731 * (1 - math.exp(-phi))) * n_cl, n_mat) / fos
         holds_grain = float(s["x_aft"]) > g_fwd and float(s["x_fwd"]) < g_aft
         p = p_c * ratio if holds_grain else 0.0
         for x in (float(s["x_fwd"]), float(s["x_aft"])):
@@ -93,9 +124,10 @@ def _hand(mission, t):
                 if xa < x:
                     m_ah += mass
                     lever += mass * (x - xc)
-            Mu = N * max(x - x_cp, 0.0) + F * max(x - x_pvp, 0.0) - a * lever
-            P = m_ah * acc + D
-            Ma = math.pi * R**2 * (n_allow + p * R / 2 - P / (2 * math.pi * R))
+            mom, front = aero_ahead(x)
+            Mu = mom + F * max(x - x_pvp, 0.0) - a * lever
+            P = m_ah * acc + D * front / front_all
+            Ma = M_allow * (1 - (P - p * math.pi * R**2) / P_allow)    # SP-8007 interaction
             q = Ma / abs(Mu) if Mu != 0 else math.inf
             if q < best[0]:
                 best = (q, (x, s["name"], Ma, abs(Mu)))
@@ -109,11 +141,12 @@ def test_envelope_equals_hand_calculation(mission, mach):
     t = float(np.interp(mach, flying["mach"].to_numpy(), flying.index.to_numpy()))
     q_hand, (x, name, Ma, Mu) = _hand(mission, t)
     env = qalpha_envelope("vv05-like", t=[t])
-    # same formulas, same inputs: round-off only (the library also checks stations inside the
-    # segments; the minimum sits at a segment end here)
-    assert env.qalpha_max[0] == pytest.approx(q_hand, rel=1e-9)
+    # same physics, the aerodynamic load integrated numerically by hand: 1e-6 relative (the
+    # quadrature's error is below 1e-7; the library also checks stations inside the segments, the
+    # minimum sits at a segment end here)
+    assert env.qalpha_max[0] == pytest.approx(q_hand, rel=1e-6)
     assert env.segment[0] == name and env.x_crit[0] == pytest.approx(x, abs=1e-12)
-    assert env.M_allow[0] == pytest.approx(Ma, rel=1e-9) and env.M_unit[0] == pytest.approx(Mu, rel=1e-9)
+    assert env.M_allow[0] == pytest.approx(Ma, rel=1e-6) and env.M_unit[0] == pytest.approx(Mu, rel=1e-6)
     # the bundled table samples the 1 s grid at 0.1 Mach steps: within 2 % of the exact
     # value (measured 0.3 % at Mach 1.5 and 0.03 % at 3)
     assert mission.qalpha_max(mach) == pytest.approx(q_hand, rel=2e-2)
@@ -192,3 +225,98 @@ def test_nothing_to_check(mission_copy):
     p.write_text("\n".join(out) + "\n")
     with pytest.raises(MissionError, match=r"stack.csv: field 'sigma_c': no segment gives a compressive allowable"):
         qalpha_envelope(mission_copy, t=[50.0])
+
+
+def test_distributed_load_on_a_uniform_rod():
+    """A uniform free-free rod under a linearly growing normal load q0 s/L (a cone's slender-body
+    distribution), trimmed at its aft end: N = q0 L/2 at 2L/3, F = -N/3, a = 2N/(3m), and by
+    hand M(x) = q0 x^2 (x - L)/(6 L) (zero at both ends); a uniform load gives M = 0 everywhere."""
+    from vegasim.mission import NormalForceDistribution
+
+    L, S = 20.0, 3.0
+    st = _uniform_stack(L)
+    x = np.linspace(0.0, L, 41)
+    q0 = 0.2
+    cone = NormalForceDistribution(np.array([0.0]), np.array([L]), np.array([0.0]), np.array([q0]))
+    M = unit_bending_moment(st, 0.0, x, cone.cn_alpha, 0.0, S, distribution=cone)
+    np.testing.assert_allclose(M, S * q0 * x**2 * (x - L) / (6 * L), atol=1e-12 * S * q0 * L * L)
+    flat = NormalForceDistribution(np.array([0.0]), np.array([L]), np.array([q0]), np.array([q0]))
+    M = unit_bending_moment(st, 0.0, x, flat.cn_alpha, 0.0, S, distribution=flat)
+    np.testing.assert_allclose(M, 0.0, atol=1e-12 * S * q0 * L * L)
+
+
+def test_distributed_moment_differs_from_the_point_force(mission):
+    """The bundled outline's load: same total and CP as the point force, so the same trim and the
+    same moment behind the last loaded panel (the flare, from 18.29 m); ahead of it the moments differ."""
+    from vegasim.mission import read_normal_force_distribution
+
+    st = load_stack("vv05-like")
+    dist = read_normal_force_distribution(mission.path)
+    x = np.array([11.6, 17.0, 20.0, 25.0])
+    Md = unit_bending_moment(st, 50.0, x, dist.cn_alpha, dist.x_cp, mission.s_ref, distribution=dist)
+    Mp = unit_bending_moment(st, 50.0, x, dist.cn_alpha, dist.x_cp, mission.s_ref)
+    np.testing.assert_allclose(Md[2:], Mp[2:], rtol=1e-12)
+    assert abs(Md[0] / Mp[0] - 1) > 0.01
+
+
+def test_wall_allowables_by_hand():
+    """The monolithic wall with the axial knock-down for both loads is the former envelope's
+    allowable; the sandwich follows SP-8007's sandwich formula typed in here."""
+    from vegasim.structure import wall_allowables
+
+    R, t, E, sc, fos = 0.95, 0.004, 52e9, 400e6, 1.25
+    seg = Segment(name="w", group="g", x_fwd=0.0, x_aft=1.0, m_struct=100.0, m_fill=0.0, radius=R,
+                  thickness=t, E=E, EI=1.0, sigma_c=sc)
+    s_cl = E * t / (R * math.sqrt(3 * (1 - 0.3**2)))
+    g_a = 1 - 0.901 * (1 - math.exp(-math.sqrt(R / t) / 16))
+    g_b = 1 - 0.731 * (1 - math.exp(-math.sqrt(R / t) / 16))
+    w = wall_allowables(seg, fos, "axial")
+    assert w.P_allow == pytest.approx(2 * math.pi * R * t * g_a * s_cl / fos, rel=1e-14)
+    assert w.M_allow == pytest.approx(math.pi * R**2 * t * g_a * s_cl / fos, rel=1e-14)
+    assert wall_allowables(seg, fos).M_allow == pytest.approx(math.pi * R**2 * t * g_b * s_cl / fos, rel=1e-14)
+    tf, c = 0.001, 0.025
+    sw = Segment(name="s", group="g", x_fwd=0.0, x_aft=1.0, m_struct=100.0, m_fill=0.0, radius=R,
+                 thickness=2 * tf, E=E, EI=1.0, sigma_c=sc, wall="sandwich", core_depth=c, face_thickness=tf)
+    h = c + tf
+    n_cl = 2 * E * tf * h / (R * math.sqrt(1 - 0.3**2))
+    phi = math.sqrt(R / (h / (2 * math.sqrt(1 - 0.3**2)))) / 29.8
+    n_a = min((1 - 0.901 * (1 - math.exp(-phi))) * n_cl, 2 * tf * sc)
+    assert wall_allowables(sw, fos).P_allow == pytest.approx(2 * math.pi * R * n_a / fos, rel=1e-14)
+
+
+def test_frontal_drag_share(mission):
+    """Behind the fairing's nose the frontal area ahead is the nose's (2.6 m) of nose plus flare
+    (1.9 to 3.0 m): 1.3^2 / (1.3^2 + 1.5^2 - 0.95^2)."""
+    from vegasim.mission import read_normal_force_distribution
+    from vegasim.structure import drag_share
+
+    dist = read_normal_force_distribution(mission.path)
+    share = drag_share([0.0, 11.6, 30.0], dist)
+    # the distribution file prints 8 digits
+    np.testing.assert_allclose(share, [0.0, 1.3**2 / (1.3**2 + 1.5**2 - 0.95**2), 1.0], rtol=1e-7)
+    np.testing.assert_allclose(drag_share([11.6], dist, "nose"), 1.0)
+
+
+def test_band_brackets_the_envelope(mission):
+    """Each variant changes one assumption: the axial knock-down is lower than the bending one,
+    so that variant never raises the envelope; the bundled band brackets the nominal curve."""
+    from vegasim.structure import envelope_band
+
+    band = envelope_band("vv05-like", t=[40.0, 53.0])
+    assert set(band) >= {"nominal", "knockdown axial for bending", "drag at the nose"}
+    assert np.all(band["knockdown axial for bending"].qalpha_max <= band["nominal"].qalpha_max)
+    tab = mission.tables["qalpha_envelope"]
+    assert np.all(tab["qalpha_low"] <= tab["qalpha_max"]) and np.all(tab["qalpha_max"] <= tab["qalpha_high"])
+
+
+@pytest.mark.parametrize("old,new,field", [
+    (",sandwich,75,", ",honeycomb,75,", "'wall'"),                 # unknown wall type
+    (",sandwich,75,", ",sandwich,750,", "'wall_mass'"),            # more than m_struct
+    ("0.95,,52,20,400,sandwich,75", "0.95,0.004,52,20,400,sandwich,75", "'thickness'"),  # both given
+])
+def test_bad_wall_one_line(mission_copy, edit, old, new, field):
+    edit(mission_copy / "stack.csv", old, new)
+    with pytest.raises(MissionError) as e:
+        load_stack(mission_copy)
+    msg = str(e.value)
+    assert "\n" not in msg and "stack.csv" in msg and f"field {field}" in msg

@@ -147,6 +147,9 @@ _TABLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "bending": (("t",), ()),  # mode columns checked separately
     "qalpha_envelope": (("mach", "qalpha_max"), ("qalpha_max",)),
 }
+# optional columns of a table (checked like the others when present): the envelope's band
+# (vegasim.structure.envelope_band)
+_OPTIONAL_COLUMNS: dict[str, tuple[str, ...]] = {"qalpha_envelope": ("qalpha_low", "qalpha_high")}
 # tables a mission folder may hold besides those of ``[mission] tables`` (read by the modules that
 # use them, not by :func:`load_mission`): the outline and the normal-force distribution of
 # :mod:`vegasim.mission._aero`
@@ -421,7 +424,7 @@ def _read_table(path: pathlib.Path, name: str, n_modes: int | None = None) -> Ta
     missing = [c for c in required if c not in header]
     if missing:
         raise MissionError(f"{path}: field '{missing[0]}': missing column (have {header})")
-    unknown = [c for c in header if c not in required]
+    unknown = [c for c in header if c not in required and c not in _OPTIONAL_COLUMNS.get(name, ())]
     if unknown:
         raise MissionError(f"{path}: field '{unknown[0]}': unknown column (expected {list(required)})")
     data = np.array(rows, dtype=float)

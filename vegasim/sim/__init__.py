@@ -7,7 +7,7 @@ from ._batch import (load_runs, run_batch, CaseRecord, read_records, scan_record
 from ._campaign import (dispersed_cases, run_campaign, summarise, compare, INDICATORS, DISTRIBUTIONS, load_meta,
                         campaign_differences, CAMPAIGN_FORMAT)
 from ._flight import DIVERGENCE_LIMITS, FlightResult, NOISE_STD, integration_check, portable_wind, simulate
-from ._flights import FlightSet, nominal_flights
+from ._flights import FlightSet, nominal_flights, gust_wavelength_sweep
 from ._kernel import CHUNK, N_BUFFER, N_SUB, controller_coefficients, flight_kernel
 from ._provenance import (mission_digest, mission_files, schedule_digest, wind_digest, code_digest, portable_path, file_digest,
                           SHORT)
@@ -17,6 +17,7 @@ __all__ = ["load_runs", "run_batch", "CaseRecord", "read_records", "scan_records
            "dispersed_cases", "run_campaign", "summarise", "compare", "INDICATORS", "DISTRIBUTIONS",
            "load_meta", "campaign_differences", "CAMPAIGN_FORMAT", "DIVERGENCE_LIMITS", "FlightResult",
            "NOISE_STD", "integration_check", "portable_wind", "simulate", "FlightSet", "nominal_flights",
+           "gust_wavelength_sweep",
            "CHUNK", "N_BUFFER", "N_SUB", "controller_coefficients", "flight_kernel", "mission_digest",
            "mission_files", "schedule_digest", "wind_digest", "code_digest", "portable_path", "file_digest",
            "SHORT"]

@@ -18,7 +18,7 @@ import pandas as pd
 
 from ..mission import Mission
 
-__all__ = ["FlightSet", "nominal_flights"]
+__all__ = ["FlightSet", "nominal_flights", "gust_wavelength_sweep"]
 
 _RAD2DEG = 180.0 / math.pi
 
@@ -137,3 +137,53 @@ def nominal_flights(mission: Mission, controllers: Mapping[str, object], profile
                 flights[(c, p)] = simulate(mission, controller=ctrl, wind=spec, seed=seed)
                 bar.update()
     return FlightSet(mission, flights, tuple(controllers), tuple(profiles), turbulence, int(seed))
+
+
+def gust_wavelength_sweep(mission: Mission, spec, wavelengths: Sequence[float] | None = None,
+                          controller: object = "baseline", seed: int = 0, progress: bool = True) -> pd.DataFrame:
+    """Fly one design profile with each gust wavelength; the worst case is the largest Qalpha peak.
+
+    The nominal flight (all flags nominal, no turbulence, the sensor noise of ``seed``) through
+    ``spec`` rebuilt with each wavelength (:meth:`vegasim.environment.DesignWindSpec.replace`).
+
+    Parameters
+    ----------
+    mission : Mission
+        The mission flown.
+    spec : vegasim.environment.DesignWindSpec
+        The profile's parameters.
+    wavelengths : sequence of float, optional
+        Gust wavelengths [m] (default :data:`vegasim.environment.GUST_SWEEP`, 100-1100 m).
+    controller : str, path or GainSchedule, optional
+        The controller flown (default ``"baseline"``).
+    seed : int, optional
+        Sensor-noise seed (default 0).
+    progress : bool, optional
+        Show a progress bar (default True).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per wavelength: ``wavelength_m``, ``Qalpha_peak`` [Pa rad] (the largest
+        ``|Qalpha|``), ``h_at_Qalpha_peak`` [m], ``mach_at_Qalpha_peak``, ``status``, and ``worst``
+        (True on the row with the largest peak); ``attrs`` hold the profile, controller and seed.
+    """
+    from tqdm.auto import tqdm
+
+    from ..environment.wind import GUST_SWEEP
+    from ._flight import simulate
+
+    lams = list(GUST_SWEEP if wavelengths is None else wavelengths)
+    rows = []
+    for lam in tqdm(lams, desc=f"gust sweep {spec.name}", disable=not progress):
+        prof = spec.replace(gust_wavelength=float(lam)).build()
+        r = simulate(mission, controller=controller, wind=prof, seed=seed)
+        h = r.history
+        i = int(np.argmax(np.abs(h["Qalpha"].to_numpy())))
+        rows.append({"wavelength_m": float(lam), "Qalpha_peak": float(abs(h["Qalpha"].iloc[i])),
+                     "h_at_Qalpha_peak": float(h["h"].iloc[i]), "mach_at_Qalpha_peak": float(h["mach"].iloc[i]),
+                     "status": r.status})
+    df = pd.DataFrame(rows)
+    df["worst"] = df["Qalpha_peak"] == df["Qalpha_peak"].max()
+    df.attrs.update(profile=spec.name, controller=str(controller), seed=int(seed))
+    return df

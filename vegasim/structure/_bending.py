@@ -62,7 +62,8 @@ def bending_inputs(stack: Stack) -> tuple[str, ...]:
         columns the beam reads (``EI``, ``G`` when given), the items and the thrust table.
     """
     cols = ["name", "group", "x_fwd", "x_aft", "m_struct", "m_fill", "radius", "thickness", "E"]
-    cols += [c for c in ("EI", "G") if c in stack.stack_columns]
+    cols += [c for c in ("EI", "G", "wall", "wall_mass", "wall_density", "core_depth", "core_density")
+             if c in stack.stack_columns]
     structure = ["grain_x_fwd", "grain_x_aft", "grain_outer_radius", "grain_density", "element_length"]
     structure += [f"zeta_{i + 1}" for i in range(stack.n_modes)]
     fields = ",".join(["mass", "mission.propellant", "nozzle", "geometry.x_pvp", "ins.x_ins", "propulsion.burn_time"]

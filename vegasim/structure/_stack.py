@@ -52,13 +52,15 @@ __all__ = ["Segment", "Item", "Grain", "Stack", "load_stack", "derive_mass_prope
 #: required columns of stack.csv (text columns: name, group, source)
 STACK_COLUMNS = ("name", "group", "x_fwd", "x_aft", "m_struct", "m_fill", "radius", "thickness", "E", "source")
 #: optional columns of stack.csv
-STACK_OPTIONAL = ("EI", "G", "sigma_c")
+STACK_OPTIONAL = ("EI", "G", "sigma_c", "wall", "wall_mass", "wall_density", "core_depth", "core_density")
+#: wall constructions of stack.csv ``wall`` (the loads' allowables: vegasim.structure.wall_allowables)
+WALL_TYPES = ("monolithic", "sandwich")
 #: shear coefficient of a thin-walled circular tube (Cowper 1966: 2(1+nu)/(4+3nu) = 0.53 at
 #: nu = 0.3; the classical thin-tube value 0.5 is used)
 SHEAR_COEFFICIENT = 0.5
 #: required columns of stack_items.csv
 ITEM_COLUMNS = ("name", "group", "x_cg", "x_attach", "mass", "I_cg", "source")
-_TEXT = ("name", "group", "source")
+_TEXT = ("name", "group", "source", "wall")
 
 @dataclass(frozen=True)
 class Segment:
@@ -98,6 +100,20 @@ class Segment:
         Wall compressive allowable [Pa]; NaN (default): the segment is not checked by the loads.
     source : str, optional
         Where the numbers come from.
+    wall : str, optional
+        Wall construction, ``"monolithic"`` or ``"sandwich"`` (:data:`WALL_TYPES`), derived from
+        ``wall_mass``; ``""`` (default): a monolithic wall of the given ``thickness``.
+    wall_mass : float, optional
+        Mass of the load-carrying shell [kg], part of ``m_struct`` (NaN: not given).
+    wall_density : float, optional
+        Density of the monolithic laminate or of the sandwich faces [kg/m^3].
+    core_depth : float, optional
+        Sandwich core depth [m].
+    core_density : float, optional
+        Sandwich core density [kg/m^3].
+    face_thickness : float, optional
+        Derived: one face of a sandwich [m] (NaN otherwise); ``thickness`` is then the two faces'
+        ``2 t_f`` (the membrane, for ``EI``).
     """
 
     name: str
@@ -113,6 +129,12 @@ class Segment:
     G: float = math.nan
     sigma_c: float = math.nan
     source: str = ""
+    wall: str = ""
+    wall_mass: float = math.nan
+    wall_density: float = math.nan
+    core_depth: float = math.nan
+    core_density: float = math.nan
+    face_thickness: float = math.nan
 
     @property
     def length(self) -> float:
@@ -482,6 +504,50 @@ def _read_text_table(path: pathlib.Path, required, optional=(), blank_ok=lambda 
     return out, units
 
 
+def _wall(path: pathlib.Path, tag: str, r: dict) -> dict:
+    """The wall of a stack row from its construction and mass (sets ``r["thickness"]``).
+
+    ``monolithic``: ``t = wall_mass/(wall_density 2 pi R L)``; ``sandwich``: two faces of
+    ``t_f = (wall_mass/(2 pi R L) - core_depth core_density)/(2 wall_density)`` on the core, the
+    membrane ``thickness = 2 t_f``. A row without ``wall`` keeps its ``thickness``.
+    """
+    kind = r.get("wall", "") or ""
+    if not kind:
+        for c in ("wall_mass", "wall_density", "core_depth", "core_density"):
+            if not math.isnan(r.get(c, math.nan)):
+                raise MissionError(f"{path}: field '{c}': given in {tag} without a wall type (field 'wall': "
+                                   f"one of {', '.join(WALL_TYPES)})")
+        return {}
+    if kind not in WALL_TYPES:
+        raise MissionError(f"{path}: field 'wall': unknown wall type '{kind}' in {tag} (expected one of "
+                           f"{', '.join(WALL_TYPES)})")
+    if not math.isnan(r.get("thickness", math.nan)):
+        raise MissionError(f"{path}: field 'thickness': give it blank in {tag}: a '{kind}' wall's thickness is "
+                           f"derived from wall_mass")
+    wm, rho = r.get("wall_mass", math.nan), r.get("wall_density", math.nan)
+    if not wm > 0 or wm > r["m_struct"] + 1e-9:
+        raise MissionError(f"{path}: field 'wall_mass': {wm:g} kg in {tag} must be > 0 and at most m_struct "
+                           f"{r['m_struct']:g} kg (the shell is part of the segment's structure)")
+    if not rho > 0:
+        raise MissionError(f"{path}: field 'wall_density': non-positive or blank density in {tag}")
+    areal = wm / (2 * math.pi * r["radius"] * (r["x_aft"] - r["x_fwd"]))
+    out = {"wall": kind, "wall_mass": wm, "wall_density": rho}
+    if kind == "monolithic":
+        r["thickness"] = areal / rho
+        return out
+    h, rc = r.get("core_depth", math.nan), r.get("core_density", math.nan)
+    if not h > 0:
+        raise MissionError(f"{path}: field 'core_depth': non-positive or blank core depth in {tag} (a sandwich)")
+    if not rc >= 0:
+        raise MissionError(f"{path}: field 'core_density': negative or blank core density in {tag} (a sandwich)")
+    tf = (areal - h * rc) / (2 * rho)
+    if not tf > 0:
+        raise MissionError(f"{path}: field 'wall_mass': {wm:g} kg in {tag} does not cover the core "
+                           f"({h * rc:.3g} kg/m^2): no mass left for the faces")
+    r["thickness"] = 2 * tf
+    return dict(out, core_depth=h, core_density=rc, face_thickness=tf)
+
+
 def _burnt_mass(thrust) -> tuple[np.ndarray, np.ndarray]:
     t, md = thrust["t"], thrust["mdot"]
     burnt = np.concatenate([[0.0], np.cumsum(0.5 * (md[1:] + md[:-1]) * np.diff(t))])
@@ -527,7 +593,7 @@ def load_stack(name_or_path) -> Stack:
     prop = str(meta["propellant"])  # the burning grain's [mass] field (validated by read_mission_toml)
 
     # --- segments
-    rows, stack_units = _read_text_table(stack_path, STACK_COLUMNS, STACK_OPTIONAL)
+    rows, stack_units = _read_text_table(stack_path, STACK_COLUMNS, STACK_OPTIONAL + ("thickness",))
     segs = []
     for k, r in enumerate(rows, start=1):
         tag = f"data row {k} ({r['name'] or '?'})"
@@ -553,6 +619,7 @@ def load_stack(name_or_path) -> Stack:
                                f"would be singular)")
         if not r["radius"] > 0:
             raise MissionError(f"{stack_path}: field 'radius': non-positive radius {r['radius']:g} m in {tag}")
+        wall = _wall(stack_path, tag, r)
         EI = r.get("EI", math.nan)
         if "EI" in r and not math.isnan(EI) and EI != 0:
             if not EI > 0:
@@ -573,7 +640,7 @@ def load_stack(name_or_path) -> Stack:
                                f"rigid in shear)")
         segs.append(Segment(name=r["name"], group=r["group"], x_fwd=r["x_fwd"], x_aft=r["x_aft"],
                             m_struct=r["m_struct"], m_fill=r["m_fill"], radius=r["radius"],
-                            thickness=r["thickness"], E=r["E"], EI=EI, G=G, sigma_c=sc, source=r["source"]))
+                            thickness=r["thickness"], E=r["E"], EI=EI, G=G, sigma_c=sc, source=r["source"], **wall))
     if segs[0].x_fwd < 0 or segs[-1].x_aft > length + 1e-9:
         raise MissionError(f"{stack_path}: field 'x_aft': the spine {segs[0].x_fwd:g}-{segs[-1].x_aft:g} m lies "
                            f"outside the vehicle (0-{length:g} m, {toml.name} geometry.length)")

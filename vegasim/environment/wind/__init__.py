@@ -10,7 +10,7 @@ turbulence sampled along a flight). SI units everywhere (m, m/s, s).
 """
 from ._design import (SHEAR_EXPONENT, GUST_AMPLITUDE, GUST_WAVELENGTH, BUILDUP_THICKNESS, QBO_AMPLITUDE, QBO_PRESSURE,
                       QBO_BASE, PROFILE_LEVELS, shear_buildup, one_minus_cosine_gust, design_profile, qbo_wind,
-                      kourou_background, kourou_envelope, DesignWindSpec, DESIGN_PROFILE_SPECS, DESIGN_PROFILES,
+                      kourou_background, kourou_envelope, GUST_SWEEP, DesignWindSpec, DESIGN_PROFILE_SPECS, DESIGN_PROFILES,
                       design_profiles_table)
 from ._profile import CSV_HEADER, ENVELOPE_PROFILE, FT, KT, WindError, WindProfile, buildup_profile
 from ._spec import Wind, WindSample, get_profile, make_wind
@@ -19,7 +19,7 @@ from ._turbulence import (HIGH_ALT_BASE_FT, HIGH_ALT_SIGMA_MPS, HIGH_ALT_TABLE_M
 
 __all__ = ["SHEAR_EXPONENT", "GUST_AMPLITUDE", "GUST_WAVELENGTH", "BUILDUP_THICKNESS", "QBO_AMPLITUDE",
            "QBO_PRESSURE", "QBO_BASE", "PROFILE_LEVELS", "shear_buildup", "one_minus_cosine_gust",
-           "design_profile", "qbo_wind", "kourou_background", "kourou_envelope", "DesignWindSpec",
+           "design_profile", "qbo_wind", "kourou_background", "kourou_envelope", "GUST_SWEEP", "DesignWindSpec",
            "DESIGN_PROFILE_SPECS", "DESIGN_PROFILES", "design_profiles_table", "CSV_HEADER",
            "ENVELOPE_PROFILE", "FT", "KT", "WindError", "WindProfile", "buildup_profile", "Wind",
            "WindSample", "get_profile", "make_wind", "HIGH_ALT_BASE_FT", "HIGH_ALT_SIGMA_MPS",

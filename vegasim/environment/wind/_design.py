@@ -33,17 +33,20 @@ Model* documents the same ramp ``v_m/2 (1 - cos(pi x/d_m))`` over the build-up l
 here the full 1-cosine bump (rise over ``d_m = lambda/2`` and fall back over the next ``d_m``) as
 embedded in the NASA synthetic profile.
 
-*Gust amplitude* 9 m/s: the embedded-gust amplitude of the NASA synthetic design profile
-(NASA/TM-2008-215633 section 5.3; NASA-HDBK-1001 section 2.3). **Quoted, not checked here**: the
-handbook's own pages could not be retrieved when this module was written (only its table of
-contents), so this value, like any other handbook number a user enters, should be checked
-against the PDF.
+*Gust amplitude*: **a parameter**, not a checked statistic: 9 m/s for the ``strong`` profiles,
+half of it for the ``moderate`` ones (:data:`PROFILE_LEVELS`). 9 m/s is the embedded-gust amplitude
+quoted for the NASA synthetic design profile (NASA/TM-2008-215633 section 5.3; NASA-HDBK-1001
+section 2.3), but the handbook's own pages could not be retrieved, so the number is not verified
+against it; a user checks it against the PDF or sets their own.
 
-*Gust wavelength* ``2 L = 1066.8 m``: the build-up length ``d_m`` of the gust taken equal to the
-MIL-F-8785C turbulence scale length above 2000 ft, ``L = 1750 ft = 533.4 m``
-(:data:`vegasim.environment.L_HIGH_FT`), the length at which the continuous model puts its energy.
-MIL-F-8785C asks for the discrete gust to be tuned to the vehicle's frequencies: a user should
-sweep the wavelength (a parameter of every function here).
+*Gust wavelength*: swept. MIL-F-8785C asks for the discrete gust to be tuned to the vehicle's
+frequencies; a gust of altitude wavelength ``lambda`` crossed at vertical speed ``V_z`` excites
+``omega = 2 pi V_z / lambda``, so 100-1100 m spans the rigid attitude loop (2-3 rad/s) and both
+bending modes (20-60 rad/s) of the bundled ascent. Each named profile keeps the wavelength that
+gave the largest Qalpha peak of the nominal baseline flight in the sweep of
+:func:`vegasim.sim.gust_wavelength_sweep` (run by ``missions/winds/make_profiles.py --sweep``;
+the numbers are in ``docs/winds.md``). The former default ``2 L = 1066.8 m`` (twice the MIL-F-8785C
+scale length 1750 ft) is :data:`GUST_WAVELENGTH`.
 
 *Equatorial background* (:func:`kourou_background`). No public percentile climatology of the
 upper winds over Kourou was found (CNES describes its radiosonde and Jimsphere measurements,
@@ -64,11 +67,19 @@ web page: the weakest source here), so it tapers (1-cosine) from its full amplit
 zero at 20 km. The background is the larger of the two, ``max(eq. 35, QBO)``, taken in one
 direction (a worst-case alignment in the yaw plane, as for a scalar design profile).
 
-*Percentile envelope* (:func:`kourou_envelope`). ``U(h) = background(h) + n_sigma sigma(h)`` with
-``n_sigma = 3`` (the paper's ``sigma_w = 3``) and ``sigma(h)`` the MIL-F-8785C intensity
-(:func:`vegasim.environment.turbulence_sigma`): level ``"strong"`` uses the severe table (exceedance
-1e-5, the paper's severe-wind design), ``"moderate"`` the moderate table (1e-3). It is the
-one-sided 3-sigma (99.87 %) level of the paper's own wind model, not a measured percentile.
+*Envelope* (:func:`kourou_envelope`): the background itself, labelled as what it is: the paper's
+eq. 35 envelope (fitted by its authors to four measured VEGA launch-site winds, **not** a
+percentile of a climatology) with the QBO above 20 km. No public percentile statistic of the
+Kourou upper winds was found; the former "percentile envelope" (the background plus 3 sigma of
+the MIL-F-8785C turbulence RMS, an aircraft statistic, with 3 the paper's noise weight, not a
+percentile) is gone, and the turbulence enters once, as the ``+LEVEL`` of a wind specification.
+
+*Build-up* (:class:`DesignWindSpec`): the profile rises from calm to the envelope at its named
+altitude ``H_r`` over ``H_b`` = 2500 m (the paper's eq. 35 trailing-edge thickness ``H_u``) by
+the 0.7 law, falls back to calm over the same thickness above, and carries the gust at ``H_r``.
+Outside ``H_r +- H_b`` the profile is calm, so its Qalpha peak falls at its named altitude
+(checked by ``tests/test_design_wind.py`` on the bundled ascent): eq. 35's own low-altitude ramp,
+which loads the vehicle at 2-3 km whatever comes above, is the profile ``envelope-eq35``.
 
 Units: SI (m, m/s) everywhere.
 """
@@ -84,7 +95,7 @@ from numpy.typing import ArrayLike
 
 from .._atmosphere import us76
 from ._profile import FT, WindError, WindProfile, buildup_profile
-from ._turbulence import L_HIGH_FT, turbulence_sigma
+from ._turbulence import L_HIGH_FT
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -104,6 +115,7 @@ __all__ = [
     "qbo_wind",
     "kourou_background",
     "kourou_envelope",
+    "GUST_SWEEP",
     "DesignWindSpec",
     "DESIGN_PROFILE_SPECS",
     "DESIGN_PROFILES",
@@ -112,10 +124,14 @@ __all__ = [
 
 #: Exponent of the shear build-up law ``du ~ dH^0.7`` (Fichtl 1972).
 SHEAR_EXPONENT = 0.7
-#: Embedded-gust amplitude [m/s] of the NASA synthetic design profile (quoted, see module notes).
+#: Embedded-gust amplitude [m/s] of the ``strong`` profiles: a parameter (the NASA synthetic-profile
+#: value as quoted, not verified: see the module notes).
 GUST_AMPLITUDE = 9.0
-#: Default gust wavelength [m]: build-up length = MIL-F-8785C scale length 1750 ft above 2000 ft.
+#: Former default gust wavelength [m]: build-up length = MIL-F-8785C scale length 1750 ft; the
+#: named profiles keep their swept worst case instead.
 GUST_WAVELENGTH = 2.0 * L_HIGH_FT * FT
+#: Gust wavelengths [m] of the sweep (V_z/omega across the rigid loop and both bending modes).
+GUST_SWEEP = (100.0, 140.0, 200.0, 280.0, 400.0, 560.0, 800.0, 1100.0)
 #: Default build-up thickness [m]: the paper's eq. 35 trailing-edge thickness H_u (fitted to
 #: measured VEGA launch-site winds).
 BUILDUP_THICKNESS = 2500.0
@@ -125,8 +141,8 @@ QBO_AMPLITUDE = 20.0
 QBO_PRESSURE = 3000.0
 #: Altitude [m] below which the QBO "becomes less evident": the foot of the taper.
 QBO_BASE = 20000.0
-#: Profile level -> (MIL-F-8785C turbulence table used for sigma(h), meaning).
-PROFILE_LEVELS: dict[str, str] = {"strong": "severe", "moderate": "moderate"}
+#: Profile level -> its gust amplitude [m/s] (parameters: see the module notes).
+PROFILE_LEVELS: dict[str, float] = {"strong": GUST_AMPLITUDE, "moderate": 0.5 * GUST_AMPLITUDE}
 
 #: Altitude grid [m] of the bundled profiles: 0-30 km in 25 m steps (a 1 km gust spans 43 points).
 DEFAULT_GRID = np.linspace(0.0, 30000.0, 1201)
@@ -450,35 +466,24 @@ def _check_profile_level(level: str) -> str:
     return level.lower()
 
 
-def kourou_envelope(h: ArrayLike, level: str = "strong", n_sigma: float = 3.0) -> np.ndarray:
-    """Percentile scalar wind-speed envelope of the VEGA launch site [m/s].
+def kourou_envelope(h: ArrayLike) -> np.ndarray:
+    """Wind-speed envelope of the VEGA launch site [m/s]: the paper's eq. 35 with the QBO above.
 
-    ``kourou_background(h) + n_sigma * sigma(h)``, ``sigma`` the MIL-F-8785C turbulence intensity
-    of the level's table (``"strong"``: severe, 1e-5; ``"moderate"``: moderate, 1e-3).
+    The same curve as :func:`kourou_background`: eq. 35 (A = 14 m/s, fitted by the paper's authors
+    to four measured launch-site winds: not a percentile statistic) below 20 km, the equatorial
+    QBO above. The named profiles reach it at their altitude.
 
     Parameters
     ----------
     h : array_like
         Altitude [m].
-    level : {"strong", "moderate"}, optional
-        Envelope level (default ``"strong"``).
-    n_sigma : float, optional
-        Number of standard deviations (3: the paper's ``sigma_w = 3``, a one-sided 99.87 % level).
 
     Returns
     -------
     numpy.ndarray
         Envelope speed [m/s], shape of ``h``.
-
-    Raises
-    ------
-    WindError
-        If the level is unknown or ``n_sigma`` is negative or not finite.
     """
-    lvl = _check_profile_level(level)
-    k = _finite("n_sigma", n_sigma, lo=0.0)
-    h = np.asarray(h, dtype=float)
-    return kourou_background(h) + k * np.asarray(turbulence_sigma(h, PROFILE_LEVELS[lvl]))
+    return kourou_background(h)
 
 
 # --------------------------------------------------------------------------------------------
@@ -495,15 +500,15 @@ class DesignWindSpec:
     name : str
         Profile name (used in wind specs, e.g. ``"kourou-strong-10.5km+moderate"``).
     level : {"strong", "moderate"}
-        Envelope level (:func:`kourou_envelope`).
+        Gust level (:data:`PROFILE_LEVELS`: 9 or 4.5 m/s).
     peak_altitude : float
-        Reference altitude [m]: envelope reached and gust centred there.
+        Named altitude [m]: envelope reached and gust centred there.
+    gust_wavelength : float
+        Gust full length [m]: the worst case of the sweep (module notes).
     note : str, optional
-        Why this altitude (e.g. the bundled ascent's max-Q altitude).
+        Why this altitude (e.g. a Mach number of the bundled ascent).
     gust_amplitude : float, optional
-        Gust peak [m/s] (default :data:`GUST_AMPLITUDE`).
-    gust_wavelength : float, optional
-        Gust full length [m] (default :data:`GUST_WAVELENGTH`).
+        Gust peak [m/s] (default: the level's, :data:`PROFILE_LEVELS`).
     buildup : float, optional
         Build-up thickness [m] below and above the peak (default :data:`BUILDUP_THICKNESS`).
 
@@ -516,17 +521,25 @@ class DesignWindSpec:
     name: str
     level: str
     peak_altitude: float
-    note: str = ""
-    gust_amplitude: float = GUST_AMPLITUDE
     gust_wavelength: float = GUST_WAVELENGTH
+    note: str = ""
+    gust_amplitude: float | None = None
     buildup: float = BUILDUP_THICKNESS
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "level", _check_profile_level(self.level))
         _finite(f"{self.name}: peak_altitude", self.peak_altitude, lo=0.0)
+        if self.gust_amplitude is None:
+            object.__setattr__(self, "gust_amplitude", PROFILE_LEVELS[self.level])
+
+    def replace(self, **changes) -> "DesignWindSpec":
+        """A copy with some fields changed (e.g. ``gust_wavelength`` for a sweep)."""
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
 
     def build(self, altitude: ArrayLike | None = None) -> WindProfile:
-        """The profile (:func:`design_profile` on :func:`kourou_envelope` over the background).
+        """The profile (:func:`design_profile` on :func:`kourou_envelope`, calm floor).
 
         Parameters
         ----------
@@ -538,30 +551,31 @@ class DesignWindSpec:
         vegasim.environment.WindProfile
             The named profile, its source text stating the method and the sources.
         """
-        lvl = self.level
         src = "\n".join(
             [
                 "DESIGN wind from public methods and data (not a measured wind). " + self.note,
-                f"method: NASA synthetic design profile (NASA/TM-2008-215633 sec. 5.3): level-{lvl} "
-                "envelope at the gust altitude, shear build-up, embedded 1-cosine gust",
-                f"envelope ({lvl}) = background + 3 sigma, sigma = MIL-F-8785C "
-                f"{PROFILE_LEVELS[lvl]} intensity (JSBSim FGWinds table), 3 = paper sec. 4.1.2 sigma_w",
-                "background = max(paper eq. 35: A = 14 m/s, H_l = 2000 m, H_u = 2500 m, H_f = 20 km; "
+                "method: NASA synthetic design profile (NASA/TM-2008-215633 sec. 5.3): envelope reached at "
+                "the named altitude, shear build-up from calm, embedded 1-cosine gust",
+                "envelope = max(paper eq. 35: A = 14 m/s, H_l = 2000 m, H_u = 2500 m, H_f = 20 km, fitted by "
+                "the paper's authors to four measured VEGA launch-site winds, not a percentile; "
                 "QBO: 20 m/s at 30 hPa (Swinbank and O'Neill 1994, GRL 21, doi:10.1029/94GL01743), "
                 "1-cosine taper to 0 at 20 km)",
-                f"build-up: excess over the background decays as (dH/{self.buildup:g} m)^0.7 "
-                "(Fichtl 1972, J. Spacecraft Rockets 9; thickness = paper eq. 35 H_u)",
-                f"gust: {self.gust_amplitude:g} m/s (NASA synthetic-profile gust amplitude, quoted), "
-                f"wavelength {self.gust_wavelength:g} m = 2 x MIL-F-8785C scale length 1750 ft",
+                f"build-up: from calm to the envelope as (dH/{self.buildup:g} m)^0.7 below and above "
+                "(Fichtl 1972, J. Spacecraft Rockets 9; thickness = paper eq. 35 H_u); calm outside",
+                f"gust: {self.gust_amplitude:g} m/s (a parameter; level {self.level}: the NASA synthetic-profile "
+                f"amplitude 9 m/s as quoted, not verified), wavelength {self.gust_wavelength:g} m (the worst "
+                "case of the 100-1100 m sweep, vegasim.sim.gust_wavelength_sweep; MIL-F-8785C tunes the "
+                "discrete gust to the vehicle)",
+                "turbulence: none in the profile (add it once with PROFILE+LEVEL)",
                 "generator: vegasim.environment.design_profile; file written by "
                 "missions/winds/make_profiles.py",
             ]
         )
         return design_profile(
             self.name,
-            lambda h: kourou_envelope(h, lvl),
+            kourou_envelope,
             self.peak_altitude,
-            floor=kourou_background,
+            floor=0.0,
             buildup=self.buildup,
             gust_amplitude=self.gust_amplitude,
             gust_wavelength=self.gust_wavelength,
@@ -570,14 +584,14 @@ class DesignWindSpec:
         )
 
 
-# Gust altitudes for the bundled vv05-like ascent (`vega trajectory`): max Q at 10.6 km (Mach 1.6);
-# Mach 2.0, 2.5 and 2.9 at about 14, 18.5 and 22 km, where the paper's Qalpha peaks of Fig. 14
-# sit (Mach 1.5, 2.5, 2.9). Another mission picks its own altitudes.
+# Named altitudes on the bundled vv05-like ascent (`vega trajectory`); the wavelengths are the worst
+# cases of `python missions/winds/make_profiles.py --sweep` (docs/winds.md). Another mission picks
+# its own altitudes.
 _SPECS = [
-    DesignWindSpec("kourou-strong-10.5km", "strong", 10500.0, "Gust at max Q of the bundled ascent (10.6 km)."),
-    DesignWindSpec("kourou-moderate-14km", "moderate", 14000.0, "Gust near Mach 2 of the bundled ascent."),
-    DesignWindSpec("kourou-strong-18.5km", "strong", 18500.0, "Gust near Mach 2.5 of the bundled ascent."),
-    DesignWindSpec("kourou-moderate-22km", "moderate", 22000.0, "Gust near Mach 2.9 of the bundled ascent."),
+    DesignWindSpec("kourou-strong-10.5km", "strong", 10500.0, 1100.0, "Build-up and gust at 10.5 km (Mach 1.5)."),
+    DesignWindSpec("kourou-moderate-14km", "moderate", 14000.0, 1100.0, "Build-up and gust at 14 km (Mach 2.0)."),
+    DesignWindSpec("kourou-strong-18.5km", "strong", 18500.0, 1100.0, "Build-up and gust at 18.5 km (Mach 2.6)."),
+    DesignWindSpec("kourou-moderate-22km", "moderate", 22000.0, 1100.0, "Build-up and gust at 22 km (Mach 3.0)."),
 ]
 
 #: The named design profiles' parameters, by name.
@@ -592,9 +606,9 @@ def design_profiles_table() -> "pd.DataFrame":
 
     Columns (SI): ``level``, ``gust_altitude_m``, ``gust_amplitude_mps``, ``gust_wavelength_m``,
     ``gust_peak_speed_mps`` (the profile at the gust altitude), ``max_speed_mps`` and
-    ``max_speed_altitude_m`` (the largest tabulated speed, which the stratospheric background can
-    hold above a weak gust), ``envelope_at_gust_mps``, ``background_at_gust_mps``,
-    ``shear_1km_mps`` (the build-up's speed change over the 1 km below the gust, on its floor),
+    ``max_speed_altitude_m`` (the largest tabulated speed), ``envelope_at_gust_mps``,
+    ``background_at_gust_mps`` (0: calm outside the build-up), ``shear_1km_mps`` (the build-up's
+    speed change over the 1 km below the gust),
     indexed by ``name``.
 
     Returns
@@ -607,8 +621,8 @@ def design_profiles_table() -> "pd.DataFrame":
     rows = []
     for name, spec in DESIGN_PROFILE_SPECS.items():
         prof = DESIGN_PROFILES[name]
-        env = float(kourou_envelope(spec.peak_altitude, spec.level))
-        bg = float(kourou_background(spec.peak_altitude))
+        env = float(kourou_envelope(spec.peak_altitude))
+        bg = 0.0  # calm outside the build-up
         rows.append(
             {
                 "name": name,

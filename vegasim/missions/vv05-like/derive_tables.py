@@ -37,18 +37,22 @@ def val(section: str, key: str) -> float:
 
 
 # --------------------------------------------------------------------------- thrust
-# Shape of the P80 vacuum thrust (estimate): fast ignition transient to the start
-# thrust, peak around 15 s, regressive through max-Q, tail-off at the end. Knots relative
-# to the start thrust (the public sea-level start thrust converted to vacuum); the thrust
-# after the transient is scaled so that the integral equals the public total impulse
-# exactly, and the mass flow burns exactly the public propellant mass
-# (vegasim.thrust.derive_thrust_table).
+# Shape of the P80 vacuum thrust (estimate): fast ignition transient to the start thrust, peak
+# at 15 s, a thrust bucket through the transonic climb (lowest at 40 s), a second hump at 62 s,
+# tail-off at the end. Knots relative to the start thrust (the public sea-level start thrust
+# converted to vacuum); the thrust after the transient is scaled so that the integral equals the
+# public total impulse exactly, and the mass flow burns exactly the public propellant mass
+# (vegasim.mission.derive_thrust_table). The knots at 15-92 s and mission.toml's pitch-over angle
+# were fitted (Nelder-Mead, with a penalty on the shape's curvature) to the public VV01 timeline:
+# Mach 1 at 30.7 s, max Q at 53 s above 12.2 km, peak vacuum thrust 3.0 MN (2.98-3.04 MN public),
+# P80 separation near 60 km; what the fit reaches is in docs/results.md ("Nominal ascent"). The
+# real curve is not public: the bucket is what these four numbers ask of the shape.
 from vegasim.mission import derive_thrust_table  # noqa: E402
 
 BY = "python missions/vv05-like/derive_tables.py"
 burn_time = val("propulsion", "burn_time")
-t_knots = [0.0, 0.4, 3.0, 15.0, 30.0, 42.0, 55.0, 75.0, 92.0, 100.0, 104.0, 107.0, burn_time - 1.0, burn_time]
-shape = [0.0, 1.0, 1.07, 1.12, 0.98, 0.86, 0.96, 0.86, 0.74, 0.66, 0.50, 0.28, 0.08, 0.0]
+t_knots = [0.0, 0.4, 3.0, 15.0, 25.0, 40.0, 50.0, 62.0, 75.0, 92.0, 100.0, 104.0, 107.0, burn_time - 1.0, burn_time]
+shape = [0.0, 1.0, 1.07, 1.2185, 1.0246, 0.7277, 1.0279, 1.1764, 0.951, 0.56, 0.56, 0.46, 0.27, 0.08, 0.0]
 tc = derive_thrust_table(HERE, t_knots, shape, "P80 thrust-time curve (vacuum) and mass flow. Time from ignition "
                          "= liftoff.", by=BY)
 s, isp_eff = tc.scale, tc.isp_eff
