@@ -143,48 +143,29 @@ def test_background_by_hand():
     np.testing.assert_allclose(d.kourou_background(h), [0, 14.0, 14.0, 0, 10.0, 20.0, 20.0], atol=1e-12)
 
 
-def test_envelope_by_hand_from_the_mil_table():
-    # strong at 10.5 km: 14 m/s + 3 sigma, sigma interpolated by hand in the MIL-F-8785C severe
-    # (1e-5) column between 25000 ft (20.0 ft/s) and 35000 ft (16.0 ft/s)
-    h_ft = 10500.0 / FT
-    sigma = (20.0 + (16.0 - 20.0) * (h_ft - 25000.0) / 10000.0) * FT
-    assert d.kourou_envelope(10500.0, "strong") == pytest.approx(14.0 + 3.0 * sigma, rel=1e-12)
-    # moderate (1e-3) at 14 km: 45000 ft 4.2 ft/s, 55000 ft 2.7 ft/s
-    h_ft = 14000.0 / FT
-    sigma = (4.2 + (2.7 - 4.2) * (h_ft - 45000.0) / 10000.0) * FT
-    assert d.kourou_envelope(14000.0, "moderate") == pytest.approx(14.0 + 3.0 * sigma, rel=1e-12)
-    # the moderate table is zero above 65000 ft: the envelope is the background there
-    assert d.kourou_envelope(22000.0, "moderate") == pytest.approx(float(d.kourou_background(22000.0)))
-    assert d.kourou_envelope(10500.0, "strong", n_sigma=0.0) == pytest.approx(14.0)
-    with pytest.raises(w.WindError, match="valid levels: strong, moderate"):
-        d.kourou_envelope(1000.0, "severe")
+def test_envelope_is_eq35_with_the_qbo():
+    # no aircraft-turbulence sigma on top any more: the envelope is the background, labelled as
+    # what it is (eq. 35 fitted to measured winds, not a percentile)
+    h = np.linspace(0.0, 30000.0, 301)
+    np.testing.assert_array_equal(d.kourou_envelope(h), d.kourou_background(h))
+    assert d.kourou_envelope(10500.0) == pytest.approx(14.0)
+    assert d.PROFILE_LEVELS == {"strong": 9.0, "moderate": 4.5}
 
 
 # ----------------------------------------------------------------------------- named profiles
 
 
-@pytest.fixture(scope="module")
-def max_q_altitude(mission):
-    import vegasim
-
-    traj = vegasim.nominal_trajectory(mission)
-    return float(traj["h"][traj["Q"].idxmax()])
-
-
-def test_named_profiles_cover_max_q_and_high_altitudes(max_q_altitude):
+def test_named_profiles_at_distinct_altitudes():
     specs = d.DESIGN_PROFILE_SPECS
     assert len(specs) >= 4 and set(specs) == set(d.DESIGN_PROFILES)
     alts = sorted(s.peak_altitude for s in specs.values())
-    assert len(set(alts)) == len(alts)  # every gust at a different altitude
-    # one gust at max Q of the bundled ascent (derived from the trajectory, not hard-coded):
-    # within 0.5 km, the gust's half-wavelength
-    assert min(abs(a - max_q_altitude) for a in alts) < 500.0
-    # the others in 12-25 km, where the paper's other Qalpha peaks sit
-    assert sum(12000.0 <= a <= 25000.0 for a in alts) >= 3
+    assert len(set(alts)) == len(alts)  # every build-up at a different altitude
     # strong and moderate gusts, each level both below and above 16 km
     for lvl in ("strong", "moderate"):
         lv = [s.peak_altitude for s in specs.values() if s.level == lvl]
         assert lv and min(lv) < 16000.0 < max(lv), lvl
+    # every wavelength inside the swept range
+    assert all(min(d.GUST_SWEEP) <= s.gust_wavelength <= max(d.GUST_SWEEP) for s in specs.values())
 
 
 @pytest.mark.parametrize("name", sorted(d.DESIGN_PROFILE_SPECS))
@@ -200,17 +181,20 @@ def test_named_profile_properties(name):
     slope = abs(float(d.kourou_background(h_r + 1.0) - d.kourou_background(h_r - 1.0))) / 2.0
     shift = slope / (0.5 * A * (2.0 * np.pi / spec.gust_wavelength) ** 2)
     assert np.min(np.abs(prof.altitude[k] - h_r)) <= 25.0 + 1.1 * shift
-    env_r = float(d.kourou_envelope(h_r, spec.level))
+    env_r = float(d.kourou_envelope(h_r))
     assert prof(h_r) == pytest.approx(env_r + A, abs=ROUND)
-    # without the gust the profile lies between the background and the level's envelope
+    # without the gust the profile lies under the envelope and is calm outside the build-up
     steady = prof.speed - d.one_minus_cosine_gust(prof.altitude, A, spec.gust_wavelength, h_r)
-    assert np.all(steady <= d.kourou_envelope(prof.altitude, spec.level) + ROUND)
-    assert np.all(steady >= d.kourou_background(prof.altitude) - ROUND)
+    assert np.all(steady <= d.kourou_envelope(prof.altitude) + ROUND)
+    assert np.all(steady >= -ROUND)
+    far = np.abs(prof.altitude - h_r) > spec.buildup + spec.gust_wavelength / 2
+    assert np.all(prof.speed[far] == 0.0)
     # and it is continuous: on the 25 m grid no step exceeds the cusp of the 0.7 law plus the
     # gust's steepest rise (each < 0.7 m/s per 25 m here); the first build-up code had 6 m/s jumps
     assert np.max(np.abs(np.diff(prof.speed))) < 1.5
     # the provenance cites every source
-    for cite in ("TM-2008-215633", "Fichtl", "Swinbank", "MIL-F-8785C", "eq. 35", "not a measured"):
+    for cite in ("TM-2008-215633", "Fichtl", "Swinbank", "MIL-F-8785C", "eq. 35", "not a measured",
+                 "not a percentile", "a parameter"):
         assert cite in prof.source, cite
 
 
@@ -237,8 +221,8 @@ def test_design_profiles_table():
         assert row["gust_peak_speed_mps"] == pytest.approx(
             row["envelope_at_gust_mps"] + row["gust_amplitude_mps"], abs=ROUND)
         assert row["max_speed_mps"] >= row["gust_peak_speed_mps"]
-        assert row["shear_1km_mps"] == pytest.approx(
-            (row["envelope_at_gust_mps"] - row["background_at_gust_mps"]) * 0.4**0.7)
+        assert row["background_at_gust_mps"] == 0.0
+        assert row["shear_1km_mps"] == pytest.approx(row["envelope_at_gust_mps"] * 0.4**0.7)
 
 
 def test_spec_validation():
@@ -247,3 +231,20 @@ def test_spec_validation():
     with pytest.raises(w.WindError, match="x: peak_altitude must be >= 0"):
         d.DesignWindSpec("x", "strong", -1.0)
     assert math.isclose(d.GUST_WAVELENGTH, 2 * 1750 * FT)
+    assert d.DesignWindSpec("x", "moderate", 1.0).gust_amplitude == 4.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(d.DESIGN_PROFILE_SPECS))
+def test_qalpha_peak_at_the_named_altitude_and_worst_wavelength(mission, name):
+    """The nominal baseline flight through each profile peaks in Qalpha inside its build-up (the
+    named altitude +- half the 2.5 km build-up: the peak sits where Q v_w/V is largest, which the
+    climb's falling density moves below the wind's own peak); and the bundled wavelength is the
+    worst of the sweep (the largest Qalpha peak), as make_profiles.py --sweep chose it."""
+    from vegasim.sim import gust_wavelength_sweep
+
+    spec = d.DESIGN_PROFILE_SPECS[name]
+    sweep = gust_wavelength_sweep(mission, spec, progress=False)
+    row = sweep[sweep["wavelength_m"] == spec.gust_wavelength].iloc[0]
+    assert abs(row["h_at_Qalpha_peak"] - spec.peak_altitude) < 0.5 * spec.buildup
+    assert row["worst"]

@@ -69,7 +69,7 @@ def plot_wind_profiles(ax: "Axes | None" = None, h_max: float = 30000.0) -> "Axe
     -------
     matplotlib.axes.Axes
     """
-    from ..environment.wind import kourou_background, kourou_envelope
+    from ..environment.wind import kourou_envelope
 
     if ax is None:
         from matplotlib.figure import Figure
@@ -79,12 +79,9 @@ def plot_wind_profiles(ax: "Axes | None" = None, h_max: float = 30000.0) -> "Axe
     for prof in _design_profiles().values():
         keep = prof.altitude <= h_max
         ax.plot(prof.speed[keep], prof.altitude[keep] / 1e3, lw=1.8, label=prof.name)
-    # reference curves on top (the profiles follow the background over most of the range)
-    for lvl, ls in (("strong", "-"), ("moderate", "-.")):
-        ax.plot(kourou_envelope(h, lvl), h / 1e3, color="0.5", lw=0.8, ls=ls,
-                label=f"{lvl} envelope (background + 3 sigma)")
-    ax.plot(buildup_profile(h), h / 1e3, "k--", lw=1.0, label="envelope eq. 35 (A = 14 m/s)")
-    ax.plot(kourou_background(h), h / 1e3, "k:", lw=1.5, label="background max(eq. 35, QBO)")
+    # the envelope the profiles reach at their named altitudes (eq. 35 with the QBO above)
+    ax.plot(buildup_profile(h), h / 1e3, "k--", lw=1.0, label="paper eq. 35 (A = 14 m/s)")
+    ax.plot(kourou_envelope(h), h / 1e3, "k:", lw=1.5, label="envelope max(eq. 35, QBO): not a percentile")
     ax.set_xlabel("wind speed [m/s]")
     ax.set_ylabel("altitude [km]")
     ax.set_ylim(0.0, h_max / 1e3)
