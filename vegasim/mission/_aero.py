@@ -89,7 +89,18 @@ class Outline:
         return float(self.x[-1] - self.x[0])
 
     def radius_at(self, x) -> np.ndarray:
-        """Radius [m] at stations ``x`` [m] (linear between the outline's stations, 0 outside)."""
+        """Radius at stations, linear between the outline's stations, 0 outside.
+
+        Parameters
+        ----------
+        x : float or array_like
+            Stations [m from the nose].
+
+        Returns
+        -------
+        numpy.ndarray
+            Radius [m], shape of ``x``.
+        """
         return np.interp(x, self.x, self.radius, left=0.0, right=0.0)
 
 
@@ -197,7 +208,13 @@ class NormalForceDistribution:
         return cn, mom
 
     def to_pandas(self) -> pd.DataFrame:
-        """One row per panel: ``x_fwd, x_aft`` [m], ``dcn_fwd, dcn_aft`` [1/(rad m)], ``cn`` [1/rad]."""
+        """The panels as a table.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per panel: ``x_fwd, x_aft`` [m], ``dcn_fwd, dcn_aft`` [1/(rad m)], ``cn`` [1/rad].
+        """
         return pd.DataFrame({"x_fwd": self.x_fwd, "x_aft": self.x_aft, "dcn_fwd": self.dcn_fwd,
                              "dcn_aft": self.dcn_aft, "cn": self.panel_cn})
 

@@ -1,7 +1,7 @@
 """The figure of the named design wind profiles and the envelopes they are built on.
 
 Plotting only: the profiles and envelopes come from :mod:`vegasim.environment.wind` (the eq. 35
-build-up envelope of paper Sec. 4.1.2, the launch-site background and percentile envelopes, the
+build-up envelope of paper Sec. 4.1.2, the launch-site envelope ``max(eq. 35, QBO)``, the
 named design profiles of :data:`vegasim.environment.DESIGN_PROFILES`); altitude in km, speed in
 m/s on the axes.
 """
@@ -24,9 +24,8 @@ def plot_wind_profiles(ax: "Axes | None" = None, h_max: float = 30000.0) -> "Axe
     """Plot altitude [km] versus speed [m/s] of the named design profiles and their envelopes.
 
     Draws each profile of :data:`vegasim.environment.DESIGN_PROFILES` on its own grid, the eq. 35
-    build-up envelope (dashed), the launch-site background ``max(eq. 35, QBO)`` (dotted) and the
-    strong and moderate percentile envelopes the profiles are built on (thin grey), see
-    :mod:`vegasim.environment.wind`.
+    build-up envelope (dashed) and the launch-site envelope ``max(eq. 35, QBO)`` the profiles
+    reach at their named altitudes (dotted; not a percentile), see :mod:`vegasim.environment.wind`.
 
     Parameters
     ----------

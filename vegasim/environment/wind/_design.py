@@ -533,7 +533,18 @@ class DesignWindSpec:
             object.__setattr__(self, "gust_amplitude", PROFILE_LEVELS[self.level])
 
     def replace(self, **changes) -> "DesignWindSpec":
-        """A copy with some fields changed (e.g. ``gust_wavelength`` for a sweep)."""
+        """A copy with some fields changed (e.g. ``gust_wavelength`` for a sweep).
+
+        Parameters
+        ----------
+        **changes
+            Field values, by name.
+
+        Returns
+        -------
+        DesignWindSpec
+            The copy (validated again).
+        """
         import dataclasses
 
         return dataclasses.replace(self, **changes)
