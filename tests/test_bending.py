@@ -266,9 +266,9 @@ def test_linearise_uses_the_beam(mission):
 
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("fname,old,new,match", [
-    ("stack.csv", "is34,payload_avum,7.18,8.20,200,0,0.95,0.004,", "is34,payload_avum,7.18,8.20,200,0,0.95,0,",
-     r"stack.csv: field 'thickness': non-positive stiffness .* \(is34\)"),
-    ("stack.csv", "0.004,52,20,400,\"estimate: interstage 3/4", "0.004,-52,20,400,\"estimate: interstage 3/4",
+    ("stack.csv", "avum_adapter,payload_avum,5.90,7.18,1400,0,0.95,0.004,", "avum_adapter,payload_avum,5.90,7.18,1400,0,0.95,0,",
+     r"stack.csv: field 'thickness': non-positive stiffness .* \(avum_adapter\)"),
+    ("stack.csv", "0.95,0.004,52,20,,", "0.95,0.004,-52,20,,",
      r"stack.csv: field 'E': non-positive stiffness"),
     ("stack.csv", "is23,z23,11.00,11.60,", "is23,z23,11.00,11.00,", r"stack.csv: field 'x_aft': zero length .*is23"),
     ("stack.csv", "z23,z23,11.60,17.49,", "z23,z23,11.70,17.49,", r"stack.csv: field 'x_fwd': .*z23.*\(gap"),

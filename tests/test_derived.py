@@ -156,7 +156,8 @@ def test_editing_stack_inputs(folder, fname, old, new, stale_bending, stale_mass
 
 def test_stale_stack_table_names_the_input(folder):
     _edit(folder / "stack.csv", "0.95,0.0054,45,", "0.95,0.0060,45,")
-    assert "input table stack.csv[name,group,x_fwd,x_aft,m_struct,m_fill,radius,thickness,E,G] changed" in \
+    assert ("input table stack.csv[name,group,x_fwd,x_aft,m_struct,m_fill,radius,thickness,E,G,wall,wall_mass,"
+            "wall_density,core_depth,core_density] changed") in \
         _stale(folder, "bending.csv")
     _edit(folder / "mission.toml", 'm_n = { value = 1800.0', 'm_n = { value = 1700.0')
     msg = _stale(folder, "mass_properties.csv")

@@ -328,8 +328,8 @@ def test_plot_wind_profiles():
     from matplotlib.figure import Figure
 
     ax = plot_wind_profiles()
-    # one line per design profile + strong/moderate envelopes + eq. 35 + background
-    assert len(ax.get_lines()) == len(w.DESIGN_PROFILES) + 4
+    # one line per design profile + eq. 35 + the envelope max(eq. 35, QBO)
+    assert len(ax.get_lines()) == len(w.DESIGN_PROFILES) + 2
     assert set(w.DESIGN_PROFILES) <= {ln.get_label() for ln in ax.get_lines()}
     ax2 = Figure().add_subplot()
     assert plot_wind_profiles(ax2) is ax2

@@ -26,7 +26,7 @@ import sys
 from vegasim.environment.wind import DESIGN_PROFILE_SPECS, DESIGN_PROFILES, design_profiles_table
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
+ROOT = HERE.parents[2]  # the repository: vegasim/missions/winds/ -> ../../..
 
 
 def sweep() -> None:
