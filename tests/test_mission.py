@@ -60,9 +60,9 @@ def test_missing_field(copy):
 
 @pytest.mark.parametrize("fname,old,new,match", [
     ("mass_properties.csv", "\n1,", "\n0,", r"mass_properties.csv: field 't': not strictly increasing"),
-    ("aero.csv", "0.6,0.248,2.05", "0.6,0.248,nan", r"aero.csv: field 'CN_alpha': non-finite"),
-    ("aero.csv", "0.6,0.248,2.05", "0.6,0.248,-2.05", r"aero.csv: field 'CN_alpha': non-physical"),
-    ("aero.csv", "0.6,0.248,2.05", "0.6,0.248,x", r"aero.csv: line \d+: non-numeric"),
+    ("aero.csv", "0.6,0.248,2,", "0.6,0.248,nan,", r"aero.csv: field 'CN_alpha': non-finite"),
+    ("aero.csv", "0.6,0.248,2,", "0.6,0.248,-2,", r"aero.csv: field 'CN_alpha': non-physical"),
+    ("aero.csv", "0.6,0.248,2,", "0.6,0.248,x,", r"aero.csv: line \d+: non-numeric"),
     ("aero.csv", "mach,CA,CN_alpha,x_cp", "mach,CA,CNalpha,x_cp", r"aero.csv: field 'CN_alpha': missing column"),
     ("bending.csv", "# omega_* [rad/s]", "# omega_one [rad/s]", r"bending.csv: field 'omega_1': no '# omega_1"),
 ])
