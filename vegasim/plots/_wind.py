@@ -1,7 +1,7 @@
 """The figure of the named design wind profiles and the envelopes they are built on.
 
 Plotting only: the profiles and envelopes come from :mod:`vegasim.environment.wind` (the eq. 35
-build-up envelope of paper Sec. 4.1.2, the launch-site background and percentile envelopes, the
+build-up envelope of paper Sec. 4.1.2, the launch-site envelope ``max(eq. 35, QBO)``, the
 named design profiles of :data:`vegasim.environment.DESIGN_PROFILES`); altitude in km, speed in
 m/s on the axes.
 """
@@ -24,9 +24,8 @@ def plot_wind_profiles(ax: "Axes | None" = None, h_max: float = 30000.0) -> "Axe
     """Plot altitude [km] versus speed [m/s] of the named design profiles and their envelopes.
 
     Draws each profile of :data:`vegasim.environment.DESIGN_PROFILES` on its own grid, the eq. 35
-    build-up envelope (dashed), the launch-site background ``max(eq. 35, QBO)`` (dotted) and the
-    strong and moderate percentile envelopes the profiles are built on (thin grey), see
-    :mod:`vegasim.environment.wind`.
+    build-up envelope (dashed) and the launch-site envelope ``max(eq. 35, QBO)`` the profiles
+    reach at their named altitudes (dotted; not a percentile), see :mod:`vegasim.environment.wind`.
 
     Parameters
     ----------
@@ -44,7 +43,7 @@ def plot_wind_profiles(ax: "Axes | None" = None, h_max: float = 30000.0) -> "Axe
     ----------
     Navarro-Tapia et al. (the reference paper): Sec. 4.1.2, eq. 35.
     """
-    from ..environment.wind import kourou_background, kourou_envelope
+    from ..environment.wind import kourou_envelope
 
     if ax is None:
         from matplotlib.figure import Figure
@@ -54,12 +53,9 @@ def plot_wind_profiles(ax: "Axes | None" = None, h_max: float = 30000.0) -> "Axe
     for prof in _design_profiles().values():
         keep = prof.altitude <= h_max
         ax.plot(prof.speed[keep], prof.altitude[keep] / 1e3, lw=1.8, label=prof.name)
-    # reference curves on top (the profiles follow the background over most of the range)
-    for lvl, ls in (("strong", "-"), ("moderate", "-.")):
-        ax.plot(kourou_envelope(h, lvl), h / 1e3, color="0.5", lw=0.8, ls=ls,
-                label=f"{lvl} envelope (background + 3 sigma)")
-    ax.plot(buildup_profile(h), h / 1e3, "k--", lw=1.0, label="envelope eq. 35 (A = 14 m/s)")
-    ax.plot(kourou_background(h), h / 1e3, "k:", lw=1.5, label="background max(eq. 35, QBO)")
+    # the envelope the profiles reach at their named altitudes (eq. 35 with the QBO above)
+    ax.plot(buildup_profile(h), h / 1e3, "k--", lw=1.0, label="paper eq. 35 (A = 14 m/s)")
+    ax.plot(kourou_envelope(h), h / 1e3, "k:", lw=1.5, label="envelope max(eq. 35, QBO): not a percentile")
     ax.set_xlabel("wind speed [m/s]")
     ax.set_ylabel("altitude [km]")
     ax.set_ylim(0.0, h_max / 1e3)

@@ -8,7 +8,7 @@ from ._records import (load_runs, CaseRecord, read_records, scan_records, record
 from ._campaign import (dispersed_cases, iter_dispersed_cases, run_campaign, summarise, compare, INDICATORS,
                         DISTRIBUTIONS, load_meta, campaign_differences, CAMPAIGN_FORMAT, Campaign)
 from ._flight import DIVERGENCE_LIMITS, FlightResult, NOISE_STD, integration_check, portable_wind, simulate
-from ._flights import FlightSet, nominal_flights
+from ._flights import FlightSet, nominal_flights, gust_wavelength_sweep
 from ._kernel import CHUNK, N_BUFFER, N_SUB, controller_coefficients, flight_kernel
 from ._validation import (flight_set_objective, PAPER_FIG20, COMPLIANCE, CampaignHistories, campaign_histories, compliance_table, fig20_table,
                           load_validation, paper_comparison, run_validation, validation_profiles, worst_case_flights)
@@ -21,6 +21,7 @@ __all__ = ["load_runs", "run_batch", "CaseStream", "CaseRecord", "read_records",
            "DISTRIBUTIONS", "load_meta", "campaign_differences", "CAMPAIGN_FORMAT", "Campaign", "DIVERGENCE_LIMITS",
            "FlightResult",
            "NOISE_STD", "integration_check", "portable_wind", "simulate", "FlightSet", "nominal_flights",
+           "gust_wavelength_sweep",
            "CHUNK", "N_BUFFER", "N_SUB", "controller_coefficients", "flight_kernel", "mission_digest",
            "mission_files", "schedule_digest", "wind_digest", "code_digest", "portable_path", "file_digest",
            "SHORT", "PAPER_FIG20", "COMPLIANCE", "CampaignHistories", "campaign_histories", "compliance_table",
