@@ -313,6 +313,44 @@ def test_calibration_resumes_from_its_saved_points(mission, tmp_path, monkeypatc
     assert len(calls) == 5
 
 
+def test_calibration_repairs_what_a_failed_anchor_carried_outwards(mission, monkeypatch):
+    """A stand-in calibration that reaches the baseline only from good weights (a start whose
+    W_psidc is marked good, or the guidelines at every point but the anchor): the anchor misses,
+    the outward chain carries the miss up, the repair sweeps bring every point within tol from
+    the neighbour that met it, and never touch a point that met it (issue 23's vv05-like case:
+    the anchor 50 s at 50 %, 60-90 s 2.6-16.5 %)."""
+    from vegasim.design import _calibrate as cal
+
+    good = 777.0
+
+    def fake(m, t, Kb, weights0=None, **kw):
+        calls.append((t, None if weights0 is None else weights0.W_psidc))
+        w0 = weights0 if weights0 is not None else cal.DesignWeights.from_guidelines(*Kb, **cal.mission_bounds(m))
+        ok = (weights0 is None and t < 50.0) or (weights0 is not None and weights0.W_psidc == good)
+        err = 1e-3 if ok else 0.5
+        return cal.CalibrationResult(float(t), w0.replace(W_psidc=good if ok else 1.0), np.asarray(Kb),
+                                     np.asarray(Kb), 1.5, np.full(4, err), 7, ("W_psidc",), ())
+
+    monkeypatch.setattr(cal, "calibrate_point", fake)
+    times = [30.0, 40.0, 50.0, 60.0, 70.0]
+    Kb = {t: np.array([1.0 + t / 100, 0.5, -3e-4, -3e-3]) for t in times}
+    calls = []
+    res = cal.calibrate_schedule(mission.path, times, Kb, anchor=50.0, workers=1, progress=False)
+    assert all(res[t].max_rel_error <= cal.CAL_TOL for t in times)
+    # the repairs: 50 s from 40 s's weights, then 60 s and 70 s from the repaired neighbours
+    first = calls.index((50.0, good))  # the chains ran before it: 30 s once from 40 s's good weights
+    assert [t for t, _ in calls[first:]] == [50.0, 60.0, 70.0]
+    assert all(w == good for _, w in calls[first:])
+    assert res[50.0].n_tunings == 7 + 7  # the anchor's own calibration and its repair
+
+    # a schedule within tol everywhere is returned untouched: no repair runs
+    monkeypatch.setattr(cal, "calibrate_point", lambda m, t, Kb, weights0=None, **kw: cal.CalibrationResult(
+        float(t), cal.DesignWeights.from_guidelines(*Kb, **cal.mission_bounds(m)), np.asarray(Kb), np.asarray(Kb),
+        1.5, np.full(4, 1e-3), 7, ("W_psidc",), ()))
+    res = cal.calibrate_schedule(mission.path, times, Kb, anchor=50.0, workers=1, progress=False)
+    assert all(c.n_tunings == 7 for c in res.values())
+
+
 def test_baseline_search_resumes_from_its_saved_points(mission, tmp_path, monkeypatch):
     from vegasim.controller import load_rules
     from vegasim.design import _baseline_search as bs

@@ -391,7 +391,8 @@ def calibration_base(mission: Mission, K_baseline: dict, kw: dict) -> str:
 
 def _calibrate_chain(args):
     mission_name, times, Kb, w0, kw, progress = args[:6]
-    ck_path, base = args[6:] if len(args) > 6 else (None, None)
+    ck_path, base = args[6:8] if len(args) > 6 else (None, None)
+    restart = args[8] if len(args) > 8 else True
     import time
 
     from ._progress import Checkpoint, digest
@@ -405,7 +406,7 @@ def _calibrate_chain(args):
         # continuation: the neighbour's calibrated weights, with this point's structural
         # h_u = Kp H1(inf) (the HF gain of beta_c/psi_c with the baseline's fixed H1)
         start = None if w is None else w.replace(h_u=abs(float(Kb[t][0])) * h1_hf_gain(baseline_h1(m, t)))
-        key = digest(base, t, None if start is None else start.to_dict())
+        key = digest(base, t, None if start is None else start.to_dict(), *(() if restart else ("repair",)))
         rec = saved.get(key) if base is not None else None
         if rec is not None:  # calibrated by an earlier, interrupted run with the same inputs
             c = _result_from(rec["result"])
@@ -417,7 +418,7 @@ def _calibrate_chain(args):
             continue
         c = calibrate_point(m, t, Kb[t], weights0=start, **kw)
         restarted = False
-        if start is not None and c.max_rel_error > kw.get("tol", CAL_TOL):
+        if restart and start is not None and c.max_rel_error > kw.get("tol", CAL_TOL):
             # the neighbour's weights can sit in another basin of K(w) than this point's
             # baseline (its filters or bandwidth differ): calibrate again from this point's own
             # Table 3 guidelines and keep the better of the two
@@ -447,7 +448,9 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
     ``h_u = Kp H1(inf)``); a point whose warm-started calibration misses ``tol`` is calibrated
     again from its own Table 3 guidelines and the better of the two is kept (its ``n_tunings``
     counts both). The two branches (``t > anchor`` and ``t < anchor``) run in parallel when
-    ``workers >= 2``.
+    ``workers >= 2``. Then two repair sweeps (:func:`_repair_sweeps`): a point still above
+    ``tol`` is calibrated again from the weights of its neighbour when that one came closer, so
+    an anchor that misses ``tol`` does not carry its miss to the points beyond it.
 
     Parameters
     ----------
@@ -507,11 +510,40 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
                 outs = list(ex.map(_calibrate_chain, jobs))
         else:
             outs = [_calibrate_chain(j) for j in jobs]
+        for o in outs:
+            for c in o:
+                res[c.t] = c
+        res = _repair_sweeps(mission_name, times, Kb, res, kw, progress, ck)
     bar.close()
-    for o in outs:
-        for c in o:
-            res[c.t] = c
     return dict(sorted(res.items()))
+
+
+def _repair_sweeps(mission_name, times, Kb, res: dict, kw: dict, progress: bool, ck) -> dict:
+    """Continuation from the points that met ``tol`` into those that did not.
+
+    The outward chains of :func:`calibrate_schedule` start every point from its neighbour nearer
+    the anchor; when the anchor itself misses ``tol`` its weights carry that miss outwards
+    (first seen on vv05-like with issue 23's data: the anchor 50 s at 50 %, and 60-90 s 2.6-16.5 %,
+    where a continuation from 40 s reaches 1 % at every point). Two sweeps, upwards then
+    downwards: a point still above ``tol`` whose predecessor in the sweep is closer to its
+    baseline is calibrated again from that predecessor's weights (its own ``h_u``), and the better
+    result is kept (``n_tunings`` counts both). Sequential (each repair feeds the next); a point
+    already within ``tol`` is never touched, so a schedule that met ``tol`` everywhere is
+    returned as it was.
+    """
+    tol = kw.get("tol", CAL_TOL)
+    for order in (times, list(reversed(times))):
+        for prev, t in zip(order, order[1:]):
+            c, p = res[t], res[prev]
+            if c.max_rel_error <= tol or p.max_rel_error >= c.max_rel_error:
+                continue
+            if progress:
+                print(f"  t = {t:g} s misses {100 * tol:g} % ({100 * c.max_rel_error:.2f} %): again from the "
+                      f"weights of t = {prev:g} s ({100 * p.max_rel_error:.2f} %)", flush=True)
+            c2 = _calibrate_chain((mission_name, [t], Kb, p.weights.to_dict(), kw, progress, *ck, False))[0]
+            n = c.n_tunings + c2.n_tunings
+            res[t] = dataclasses.replace(c2 if c2.max_rel_error < c.max_rel_error else c, n_tunings=n)
+    return res
 
 
 def _param_value(mission: Mission, t: float, w: DesignWeights, name: str) -> float:
