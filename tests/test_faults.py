@@ -335,13 +335,24 @@ def test_calibration_repairs_what_a_failed_anchor_carried_outwards(mission, monk
     times = [30.0, 40.0, 50.0, 60.0, 70.0]
     Kb = {t: np.array([1.0 + t / 100, 0.5, -3e-4, -3e-3]) for t in times}
     calls = []
-    res = cal.calibrate_schedule(mission.path, times, Kb, anchor=50.0, workers=1, progress=False)
+    res = cal.calibrate_schedule(mission.path, times, Kb, anchor=50.0, workers=1, progress=False,
+                                 anchor_fallback=0)
     assert all(res[t].max_rel_error <= cal.CAL_TOL for t in times)
     # the repairs: 50 s from 40 s's weights, then 60 s and 70 s from the repaired neighbours
     first = calls.index((50.0, good))  # the chains ran before it: 30 s once from 40 s's good weights
     assert [t for t, _ in calls[first:]] == [50.0, 60.0, 70.0]
     assert all(w == good for _, w in calls[first:])
     assert res[50.0].n_tunings == 7 + 7  # the anchor's own calibration and its repair
+
+    # with the anchor's fallback (the default) 40 s, the nearest time, met tol from the guidelines and
+    # became the anchor: the chains start from it, nothing is left to repair, and 50 s keeps the
+    # better of its two calibrations (the chain's) with both counted
+    calls = []
+    res = cal.calibrate_schedule(mission.path, times, Kb, anchor=50.0, workers=1, progress=False)
+    assert all(res[t].max_rel_error <= cal.CAL_TOL for t in times)
+    assert calls[:2] == [(50.0, None), (40.0, None)]
+    assert res[50.0].n_tunings == 7 + 7 and res[40.0].n_tunings == 7
+    assert sum(1 for c in calls if c[0] == 70.0) == 1  # reached from a good neighbour: no restart, no repair
 
     # a schedule within tol everywhere is returned untouched: no repair runs
     monkeypatch.setattr(cal, "calibrate_point", lambda m, t, Kb, weights0=None, **kw: cal.CalibrationResult(

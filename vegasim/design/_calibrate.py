@@ -440,7 +440,7 @@ def _calibrate_chain(args):
 
 def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: dict, anchor: float | None = None,
                        workers: int = 2, weights0: DesignWeights | None = None, progress: bool = True,
-                       checkpoint=None, **kw) -> dict:
+                       checkpoint=None, anchor_fallback: int = 2, **kw) -> dict:
     """Calibrate every design time by continuation outwards from an anchor.
 
     ``anchor`` is calibrated first (from ``weights0`` or the Table 3 guidelines), then the points
@@ -448,7 +448,11 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
     ``h_u = Kp H1(inf)``); a point whose warm-started calibration misses ``tol`` is calibrated
     again from its own Table 3 guidelines and the better of the two is kept (its ``n_tunings``
     counts both). The two branches (``t > anchor`` and ``t < anchor``) run in parallel when
-    ``workers >= 2``. Then two repair sweeps (:func:`_repair_sweeps`): a point still above
+    ``workers >= 2``. An anchor whose calibration misses ``tol`` gives way to the nearest other
+    design time (up to ``anchor_fallback`` of them, nearest first, the earlier on a tie) whose
+    calibration from the same start comes closer, and the chains start from that one (on vv05-like
+    with issue 23's data the 50 s calibration from the Table 3 guidelines ends at 50 %, 40 s's at
+    0.3 %). Then two repair sweeps (:func:`_repair_sweeps`): a point still above
     ``tol`` is calibrated again from the weights of its neighbour when that one came closer, so
     an anchor that misses ``tol`` does not carry its miss to the points beyond it.
 
@@ -475,6 +479,8 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
         (:func:`calibration_base`) and its start weights: the same call after a Ctrl-C or a
         crash takes the saved points from it and gives the same result as an uninterrupted
         calibration.
+    anchor_fallback : int
+        Other design times tried as the anchor when the anchor misses ``tol`` (0: none).
     **kw
         Passed to :func:`calibrate_point` (``starts``, ``seed``, ``tol``, ``filters``, ...).
 
@@ -497,8 +503,19 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
     ck = (checkpoint, base)
     bar = tqdm(desc="legacy calibration", unit="tuning", disable=not progress, file=sys.stderr)
     with counting() as counter, bar_thread(bar, counter):
-        c0 = _calibrate_chain((mission_name, [anchor], Kb, None if weights0 is None else weights0.to_dict(), kw,
-                               progress, *ck))[0]
+        w0 = None if weights0 is None else weights0.to_dict()
+        c0 = _calibrate_chain((mission_name, [anchor], Kb, w0, kw, progress, *ck))[0]
+        tried = {anchor: c0}
+        # an anchor that misses tol: the nearest other times, from the same start, until one meets it
+        for t in sorted((t for t in times if t != anchor), key=lambda t: (abs(t - anchor), t))[:int(anchor_fallback)]:
+            if c0.max_rel_error <= kw.get("tol", CAL_TOL):
+                break
+            if progress:
+                print(f"  the anchor t = {anchor:g} s misses {100 * kw.get('tol', CAL_TOL):g} % "
+                      f"({100 * c0.max_rel_error:.2f} %): t = {t:g} s tried as the anchor", flush=True)
+            tried[t] = c = _calibrate_chain((mission_name, [t], Kb, w0, kw, progress, *ck))[0]
+            if c.max_rel_error < c0.max_rel_error:
+                anchor, c0 = t, c
         res = {anchor: c0}
         up = [t for t in times if t > anchor]
         down = [t for t in reversed(times) if t < anchor]
@@ -513,6 +530,10 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
         for o in outs:
             for c in o:
                 res[c.t] = c
+        for t, c in tried.items():  # an anchor tried and given up: the better of its two calibrations
+            if res[t] is not c:
+                keep = c if c.max_rel_error < res[t].max_rel_error else res[t]
+                res[t] = dataclasses.replace(keep, n_tunings=c.n_tunings + res[t].n_tunings)
         res = _repair_sweeps(mission_name, times, Kb, res, kw, progress, ck)
     bar.close()
     return dict(sorted(res.items()))
