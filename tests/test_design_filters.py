@@ -90,7 +90,9 @@ def test_tune_point_solves_the_design_plant_with_the_filters(m, point50):
     g_with = hinf_norm(lft_lower(design_plant(m, 50.0, w, h1=h1, filters=baseline_filters(m, 50.0)), K, 4, 1)).gamma
     g_without = hinf_norm(lft_lower(design_plant(m, 50.0, w, h1=h1), K, 4, 1)).gamma
     assert tp.gamma == pytest.approx(g_with, rel=1e-6)
-    assert abs(g_without - g_with) > 1e-3 * g_with
+    # the two plants' norms differ by 100x the equality's tolerance (on issue 23's data by 6e-4 of gamma:
+    # the filters act above the loop's crossover), so the equality above picks the filtered plant
+    assert abs(g_without - g_with) > 1e-4 * g_with
     tp0 = tune_point(m, 50.0, w, starts=1, seed=0, filters=None)
     assert np.max(np.abs(tp0.K - tp.K) / np.abs(tp.K)) > 0.01  # the filters move the optimum
 

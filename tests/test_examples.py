@@ -1,10 +1,13 @@
 """Every script of examples/ runs as written (small arguments where the default is long), each in a
 scratch folder; the printed lines are checked for what each example says it shows."""
+import math
 import pathlib
 import runpy
 import sys
 
 import pytest
+
+import vegasim
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / "examples"
 
@@ -42,7 +45,9 @@ def test_my_mission(tmp_path, monkeypatch, capsys):
     lines = out.splitlines()
     assert lines[0].startswith("stale: ") and "pitchover_angle" in lines[0]  # the edit is seen, by field
     assert lines[1].startswith("vv05-like") and lines[2].startswith("my-launcher")
-    assert "pitch-over 9.50 deg" in lines[1] and "pitch-over 10.50 deg" in lines[2]
+    # the copy's pitch-over is the bundled one plus the example's default 1 deg (printed to 0.01 deg)
+    po = math.degrees(vegasim.load_mission("vv05-like").value("trajectory", "pitchover_angle"))  # SI: rad
+    assert f"pitch-over {po:.2f} deg" in lines[1] and f"pitch-over {po + 1:.2f} deg" in lines[2]
 
 
 @pytest.mark.slow

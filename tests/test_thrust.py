@@ -59,8 +59,13 @@ def test_bundled_thrust_table_is_reproduced(tmp_path):
     dst = tmp_path / "m"
     shutil.copytree(vegasim.mission.MISSIONS_DIR / "vv05-like", dst)
     bt = vegasim.load_mission(dst).burn_time
-    tk = [0.0, 0.4, 3.0, 15.0, 30.0, 42.0, 55.0, 75.0, 92.0, 100.0, 104.0, 107.0, bt - 1.0, bt]
-    sk = [0.0, 1.0, 1.07, 1.12, 0.98, 0.86, 0.96, 0.86, 0.74, 0.66, 0.50, 0.28, 0.08, 0.0]
+    # the knots of derive_tables.py (fitted to the VV01 timeline, issue 23), written out: the test
+    # fails if the script's knots and the bundled table part
+    tk = [0.0, 0.4, 3.0, 15.0, 25.0, 40.0, 50.0, 62.0, 75.0, 92.0, 100.0, 104.0, 107.0, bt - 1.0, bt]
+    sk = [0.0, 1.0, 1.07, 1.2185, 1.0246, 0.7277, 1.0279, 1.1764, 0.951, 0.56, 0.56, 0.46, 0.27, 0.08, 0.0]
+    src = (vegasim.mission.MISSIONS_DIR / "vv05-like" / "derive_tables.py").read_text()
+    assert "t_knots = [0.0, 0.4, 3.0, 15.0, 25.0, 40.0, 50.0, 62.0, 75.0, 92.0, 100.0, 104.0, 107.0," in src
+    assert "shape = [0.0, 1.0, 1.07, 1.2185, 1.0246, 0.7277, 1.0279, 1.1764, 0.951, 0.56, 0.56, 0.46, 0.27, 0.08, 0.0]" in src
     before = data_digest(dst / "thrust.csv")
     tc = derive_thrust_table(dst, tk, sk, "P80 thrust-time curve (vacuum) and mass flow.")
     assert data_digest(dst / "thrust.csv") == before
