@@ -10,6 +10,7 @@ waits poll with generous timeouts (the machine is shared): no assertion depends 
 flight runs, only on what the files and the processes show once a state is reached.
 """
 import contextlib
+import dataclasses
 import json
 import os
 import pathlib
@@ -353,6 +354,24 @@ def test_calibration_repairs_what_a_failed_anchor_carried_outwards(mission, monk
     assert calls[:2] == [(50.0, None), (40.0, None)]
     assert res[50.0].n_tunings == 7 + 7 and res[40.0].n_tunings == 7
     assert sum(1 for c in calls if c[0] == 70.0) == 1  # reached from a good neighbour: no restart, no repair
+
+    # a point that misses from its chain predecessor's unchanged weights is not calibrated again from
+    # them (the same start gives the same result): 60 s here misses from every start
+    calls = []
+    good_at = fake
+
+    def fake60(m, t, Kb, weights0=None, **kw):
+        r = good_at(m, t, Kb, weights0, **kw)
+        return dataclasses.replace(r, rel_error=np.full(4, 0.5)) if t == 60.0 else r
+
+    monkeypatch.setattr(cal, "calibrate_point", fake60)
+    res = cal.calibrate_schedule(mission.path, times, Kb, anchor=50.0, workers=1, progress=False)
+    ts = [t for t, _ in calls]
+    # the chain's warm start from 50 s and its restart, no upward repair from 50 s; then the downward
+    # sweep's repair from 70 s (70 s met tol from 60 s's weights: new information for 60 s)
+    assert ts.count(60.0) == 3 and ts.index(70.0) < len(ts) - 1 - ts[::-1].index(60.0)
+    assert ts[ts.index(70.0) + 1:].count(60.0) == 1
+    assert res[60.0].max_rel_error == 0.5
 
     # a schedule within tol everywhere is returned untouched: no repair runs
     monkeypatch.setattr(cal, "calibrate_point", lambda m, t, Kb, weights0=None, **kw: cal.CalibrationResult(

@@ -530,16 +530,20 @@ def calibrate_schedule(mission_name: str, times: Sequence[float], K_baseline: di
         for o in outs:
             for c in o:
                 res[c.t] = c
+        changed = set()  # points whose result is not the one their chain successor started from
         for t, c in tried.items():  # an anchor tried and given up: the better of its two calibrations
             if res[t] is not c:
                 keep = c if c.max_rel_error < res[t].max_rel_error else res[t]
+                if keep is c:
+                    changed.add(t)
                 res[t] = dataclasses.replace(keep, n_tunings=c.n_tunings + res[t].n_tunings)
-        res = _repair_sweeps(mission_name, times, Kb, res, kw, progress, ck)
+        res = _repair_sweeps(mission_name, times, Kb, res, kw, progress, ck, anchor, changed)
     bar.close()
     return dict(sorted(res.items()))
 
 
-def _repair_sweeps(mission_name, times, Kb, res: dict, kw: dict, progress: bool, ck) -> dict:
+def _repair_sweeps(mission_name, times, Kb, res: dict, kw: dict, progress: bool, ck, anchor: float,
+                   changed: set) -> dict:
     """Continuation from the points that met ``tol`` into those that did not.
 
     The outward chains of :func:`calibrate_schedule` start every point from its neighbour nearer
@@ -550,19 +554,27 @@ def _repair_sweeps(mission_name, times, Kb, res: dict, kw: dict, progress: bool,
     baseline is calibrated again from that predecessor's weights (its own ``h_u``), and the better
     result is kept (``n_tunings`` counts both). Sequential (each repair feeds the next); a point
     already within ``tol`` is never touched, so a schedule that met ``tol`` everywhere is
-    returned as it was.
+    returned as it was; nor is a point whose chain already started it from that predecessor's
+    present weights (the same start gives the same result: ``anchor`` is the chains' start,
+    ``changed`` the points whose result moved after the chains).
     """
     tol = kw.get("tol", CAL_TOL)
+    changed = set(changed)
     for order in (times, list(reversed(times))):
         for prev, t in zip(order, order[1:]):
             c, p = res[t], res[prev]
             if c.max_rel_error <= tol or p.max_rel_error >= c.max_rel_error:
+                continue
+            chained = (t > anchor and prev < t) or (t < anchor and prev > t)  # the chain came from prev
+            if chained and prev not in changed:
                 continue
             if progress:
                 print(f"  t = {t:g} s misses {100 * tol:g} % ({100 * c.max_rel_error:.2f} %): again from the "
                       f"weights of t = {prev:g} s ({100 * p.max_rel_error:.2f} %)", flush=True)
             c2 = _calibrate_chain((mission_name, [t], Kb, p.weights.to_dict(), kw, progress, *ck, False))[0]
             n = c.n_tunings + c2.n_tunings
+            if c2.max_rel_error < c.max_rel_error:
+                changed.add(t)
             res[t] = dataclasses.replace(c2 if c2.max_rel_error < c.max_rel_error else c, n_tunings=n)
     return res
 
