@@ -88,7 +88,7 @@ def front_figure(df: pd.DataFrame, path: pathlib.Path, req_lf_gm: float) -> None
         a.plot(x[~ok], q[~ok], "o", mfc="none", color="C3", label="misses a nominal margin (not admissible)")
         labels: dict = {}  # levels that give the same design share one label ("0, 2, 8")
         for xi, qi, g in zip(x, q, df["load_gain"]):
-            labels.setdefault((round(float(xi), 6), round(float(qi), 6)), []).append(f"{g:g}")
+            labels.setdefault((round(float(xi), 2), round(float(qi), 2)), []).append(f"{g:g}")  # to the plotted 0.01
         for (xi, qi), gs in labels.items():
             a.annotate(", ".join(gs), (xi, qi), textcoords="offset points", xytext=(4, 4), fontsize=8)
         a.axhline(-10, color="C3", ls="--", lw=1, label="issue 25's goal: -10 %")
