@@ -548,8 +548,8 @@ def _repair_sweeps(mission_name, times, Kb, res: dict, kw: dict, progress: bool,
 
     The outward chains of :func:`calibrate_schedule` start every point from its neighbour nearer
     the anchor; when the anchor itself misses ``tol`` its weights carry that miss outwards
-    (first seen on vv05-like with issue 23's data: the anchor 50 s at 50 %, and 60-90 s 2.6-16.5 %,
-    where a continuation from 40 s reaches 1 % at every point). Two sweeps, upwards then
+    (first seen on vv05-like with issue 23's data: the anchor 50 s at 50 % and 60-90 s at
+    2.6-16.5 %; from 40 s's weights 50 s reaches 0.50 %, 60-90 s still miss). Two sweeps, upwards then
     downwards: a point still above ``tol`` whose predecessor in the sweep is closer to its
     baseline is calibrated again from that predecessor's weights (its own ``h_u``), and the better
     result is kept (``n_tunings`` counts both). Sequential (each repair feeds the next); a point
