@@ -272,3 +272,39 @@ def test_requirements_read_again_by_vega_margins_and_vega_mu(tmp_path):
     pts = pd.read_csv(ROBUST / "mu_points.csv", comment="#")
     ours60 = pts[(pts["t"] == 60.0) & (pts["controller"] == meta["design"])]
     assert len(ours60) and float(mu["upper"].max()) == pytest.approx(float(ours60["upper"].max()), rel=1e-6)
+
+
+def test_default_load_goal_is_the_fronts_strongest_admissible_level_and_is_recorded():
+    """LoadGoal's default gain is the strongest level of the bundled load front
+    (results/load_front/front.csv, scripts/load_front.py) whose scheduled law meets every nominal
+    Table 2 margin over 5-90 s, and the bundled robust design records the load goal it was made
+    with (robust.json), the default's."""
+    import dataclasses
+
+    from vegasim.design import LoadGoal
+    from vegasim.design._robust import LOAD_WINDOW
+
+    front = ROOT / "results" / "load_front" / "front.csv"
+    if not front.is_file():
+        pytest.skip("no bundled load front")
+    f = pd.read_csv(front)
+    ok = f[f["nominal_ok"].astype(bool)]
+    assert LoadGoal().gain == float(ok["load_gain"].max())
+    assert not f[f["load_gain"] > LoadGoal().gain]["nominal_ok"].astype(bool).any()
+    rec = ROBUST / "robust.json"
+    if not rec.is_file():
+        pytest.skip("no bundled robust design")
+    lg = json.loads(rec.read_text())["load_goal"]
+    assert lg == {**dataclasses.asdict(LoadGoal()), "window_s": list(LOAD_WINDOW)}
+
+
+def test_vega_tune_load_gain_is_checked_before_anything_runs(tmp_path, capsys):
+    """`vega tune --load-gain` takes a finite number >= 0; anything else is a one-line usage error
+    (exit 2) naming the option, and nothing is written."""
+    from vegasim.cli import main
+
+    for bad in ("-1", "nan", "inf", "x"):
+        assert main(["tune", "--design", "robust", "--load-gain", bad, "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--load-gain" in err[0], err
+    assert not (tmp_path / "o").exists()

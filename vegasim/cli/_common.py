@@ -6,6 +6,7 @@ them without a traceback, exit status 2.
 from __future__ import annotations
 
 import argparse
+import math
 import pathlib
 import re
 
@@ -212,6 +213,27 @@ def int_at_least(minimum: int):
 #: argparse types of counts (``--runs``, ``--workers``, ``--starts``, ...) and of seeds, mode counts
 positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
+
+
+def nonnegative_float(text: str) -> float:
+    """An argparse ``type``: a finite number ``>= 0``, else the option's one-line error.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+
+    Returns
+    -------
+    float
+    """
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got '{text}'") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return v
 
 
 def load_schedule(mission, name: str, flag: str = "--controller"):

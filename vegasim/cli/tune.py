@@ -9,7 +9,7 @@ With ``--save-weights`` a legacy design's calibrated weights also go into the mi
 from __future__ import annotations
 
 from ..design import DESIGN_FILES, DESIGNS, LEGACY_WEIGHTS_FILE, ROBUST_FILES
-from ._common import add_keep_stale, load_mission, nonnegative_int, positive_int
+from ._common import add_keep_stale, load_mission, nonnegative_float, nonnegative_int, positive_int
 
 __all__ = ["register", "cmd_tune", "CALIBRATION_CHECKPOINT"]
 
@@ -71,6 +71,11 @@ def _tune(m, args, inputs, out) -> int:
 
         settings = RobustSettings(samples=args.samples, max_iter=args.iterations, n_mc=args.mc, seed=args.seed,
                                   time_budget=args.time_budget, starts=min(args.starts, 2))
+    load = "default"
+    if robust and args.load_gain is not None:
+        from ..design import LoadGoal
+
+        load = LoadGoal(gain=args.load_gain) if args.load_gain > 0 else None
     refine = None
     if robust and args.refine_load:
         from ..design import RefineSettings
@@ -88,7 +93,8 @@ def _tune(m, args, inputs, out) -> int:
     try:
         res = tune_design(inputs, starts=args.starts, seed=args.seed, workers=args.workers,
                           hard_goals=not args.no_hard_goals, log=print, checkpoint=ck, robust=settings,
-                          every=args.every, check=not args.no_check, check_samples=args.mc, refine=refine)
+                          every=args.every, check=not args.no_check, check_samples=args.mc, refine=refine,
+                          load=load)
     except KeyboardInterrupt:
         from .._io import Interrupted
 
@@ -175,6 +181,9 @@ def register(sub, common) -> None:
     sp.add_argument("--time-budget", type=float, default=float("inf"), metavar="S",
                     help="robust: seconds per point after which no new worst-case iteration starts (default none: "
                          "a budget makes the design depend on the machine's speed)")
+    sp.add_argument("--load-gain", type=nonnegative_float, default=None, metavar="G",
+                    help="robust: weight of the load channel at 40-60 s, Qalpha_max / G allowed per 10 m/s of wind "
+                         "below 1 rad/s (default 64, from the load front in results/load_front; 0: no load channel)")
     sp.add_argument("--refine-load", action="store_true",
                     help="robust: then tune the gains of --refine-points on nonlinear flights for the Qalpha peak, the "
                          "linear requirements as hard constraints (vegasim.design.refine_load_robust)")

@@ -51,12 +51,15 @@ class LoadGoal:
     w_c : float
         Corner of the first-order low-pass of the weight [rad/s].
     gain : float
-        ``Qalpha_max`` over the allowed load [-].
+        ``Qalpha_max`` over the allowed load [-]. Default 64, from the load front
+        (``scripts/load_front.py``, ``results/load_front/front.csv``): up to 8 the goal is
+        inactive (no load relief), 64 is the strongest level tried whose scheduled law meets every
+        nominal Table 2 margin over 5-90 s (128 misses HF-GM between the points).
     """
 
     amplitude: float = 10.0
     w_c: float = 1.0
-    gain: float = 2.0
+    gain: float = 64.0
 
     def weight(self, qalpha_max: float) -> control.StateSpace:
         """The output weight ``gain amplitude / Qalpha_max * w_c / (s + w_c)``.

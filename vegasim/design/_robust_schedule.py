@@ -152,6 +152,10 @@ class RobustSchedule:
         The joint pass's record (:func:`joint_pass`).
     seconds : float
         Wall clock.
+    load : LoadGoal or None
+        The load channel of the points inside ``load_window``.
+    load_window : (float, float)
+        Design times with the load channel [s].
     """
 
     points: dict
@@ -159,6 +163,8 @@ class RobustSchedule:
     every: pd.DataFrame
     joint: list
     seconds: float
+    load: LoadGoal | None = None
+    load_window: tuple = LOAD_WINDOW
 
 
 def _point_job(args):
@@ -281,7 +287,7 @@ def robust_schedule(mission: Mission, weights: dict, wind: str = "severe", setti
     every_df = scheduled_margins(mission, sched, every=every) if every else pd.DataFrame()
     # the searches' tables (the point objects do not carry the mission's LFT closures)
     results = {t: dataclasses.replace(r, search=cases.get(t)) for t, r in results.items()}
-    return RobustSchedule(results, sched, every_df, joint, time.monotonic() - t0)
+    return RobustSchedule(results, sched, every_df, joint, time.monotonic() - t0, load, tuple(load_window))
 
 
 @dataclass(frozen=True)

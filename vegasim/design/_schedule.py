@@ -553,7 +553,9 @@ class DesignResult:
         from .._io import atomic_path, write_json
 
         rs = self.robust
-        rec = {"seconds": rs.seconds, "joint_pass": rs.joint, "points": {}}
+        rec = {"seconds": rs.seconds,
+               "load_goal": None if rs.load is None else {**dataclasses.asdict(rs.load), "window_s": list(rs.load_window)},
+               "joint_pass": rs.joint, "points": {}}
         wc = []
         for t, r in sorted(rs.points.items()):
             rec["points"][f"{t:g}"] = {
@@ -592,7 +594,7 @@ class DesignResult:
 def tune_design(inputs: DesignInputs, starts: int = 5, seed: int = 0, workers: int = 2, hard_goals: bool = True,
                 progress: bool = True, log: Callable[[str], None] | None = None, checkpoint=None, robust=None,
                 every: float = EVERY, check: bool = True, check_samples: int = 1000,
-                refine: tuple | None = None) -> DesignResult:
+                refine: tuple | None = None, load="default") -> DesignResult:
     """Design the gains at every point of ``inputs`` (:func:`design_inputs`).
 
     Parameters
@@ -634,6 +636,9 @@ def tune_design(inputs: DesignInputs, starts: int = 5, seed: int = 0, workers: i
         (:func:`vegasim.design.refine_load_robust`: the objective callable, e.g.
         :func:`vegasim.sim.flight_set_objective`, and its settings), the robust design's models and
         its searches' tightest cases as dispersed constraint cases; before the check.
+    load : vegasim.design.LoadGoal or None
+        Robust design: the load channel at the points of the load window (40-60 s); ``None``: none;
+        default ``LoadGoal()``. Recorded in ``robust.json``.
 
     Returns
     -------
@@ -683,8 +688,14 @@ def tune_design(inputs: DesignInputs, starts: int = 5, seed: int = 0, workers: i
         say(f"robust design: {settings.samples} dispersed models + the nominal, worst-case loop of at most "
             f"{settings.max_iter} iterations per point (corners, mu, {settings.n_mc} LFT samples), t = 5 s kept at "
             f"the baseline; hard goals: nominal margins on the nominal plant, dispersed ones on the others")
+        from ._robust import LOAD_WINDOW, LoadGoal
+
+        lg = LoadGoal() if isinstance(load, str) and load == "default" else load
+        say("load goal: " + ("none" if lg is None else
+                             f"gain {lg.gain:g} (Qalpha_max / {lg.gain:g} per {lg.amplitude:g} m/s of wind below "
+                             f"{lg.w_c:g} rad/s) at {LOAD_WINDOW[0]:g}-{LOAD_WINDOW[1]:g} s"))
         rsched = robust_schedule(m, weights, wind=d.wind, settings=settings, times=times, every=every,
-                                 workers=workers, progress=progress, log=say)
+                                 workers=workers, progress=progress, log=say, load=lg)
         if refine is not None:
             from ._refine import refine_load_robust
 
