@@ -7,6 +7,8 @@ import time
 import numpy as np
 
 from vegasim import design as D
+from vegasim.design._calibrate import _param_value
+from vegasim.design._plant import _resolve_fixed
 
 pathlib.Path("results/_scratch").mkdir(parents=True, exist_ok=True)
 
@@ -50,8 +52,8 @@ for t in times:
     Kb = Kb_all[t]
     assert np.allclose(Kb, meta["K_baseline"][f"{t:g}"], rtol=1e-12), "bundled target differs from today's baseline"
     w = W[t]
-    h1, filt = D._resolve_fixed(m, t, "baseline", "baseline")
-    print(f"t = {t:g} s  stored weights: " + ", ".join(f"{p}={D._param_value(m, t, w, p):.4g}" for p in D.ELASTICITY_PARAMS + ("h_psi_db",)))
+    h1, filt = _resolve_fixed(m, t, "baseline", "baseline")
+    print(f"t = {t:g} s  stored weights: " + ", ".join(f"{p}={_param_value(m, t, w, p):.4g}" for p in D.ELASTICITY_PARAMS + ("h_psi_db",)))
     tp = D.tune_point(m, t, w, starts=5, seed=0)
     e = (tp.K - Kb) / np.abs(Kb)
     print(f"  tuned (5 starts): rel err % {np.array2string(100*e, precision=3)}  gamma {tp.gamma:.5f}  omega_peak {tp.result.omega_peak:.4g}  ({time.perf_counter()-t0:.1f} s)")

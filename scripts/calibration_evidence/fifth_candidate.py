@@ -7,6 +7,7 @@ import sys
 import time
 
 from vegasim import design as D
+from vegasim.design._calibrate import _param_value
 
 pathlib.Path("results/_scratch").mkdir(parents=True, exist_ok=True)
 from _common import Kb_all, W, m  # the mission, the CLI's target gains, the bundled weights
@@ -19,8 +20,8 @@ for extra in sys.argv[3:]:
     t0 = time.perf_counter()
     c = D.calibrate_point(m, t, Kb_all[t], weights0=w0, candidates=cand)   # CLI defaults: starts=5, seed=0, filters baseline
     dt = time.perf_counter() - t0
-    val = D._param_value(m, t, c.weights, extra) if extra != "none" else float("nan")
-    ref = D._param_value(m, t, paper, extra) if extra != "none" else float("nan")
+    val = _param_value(m, t, c.weights, extra) if extra != "none" else float("nan")
+    ref = _param_value(m, t, paper, extra) if extra != "none" else float("nan")
     rec = dict(t=t, start=start, extra=extra, max_rel_error_pct=100 * c.max_rel_error,
                rel_error_pct=[round(100 * x, 3) for x in c.rel_error], extra_value=val, paper_value=ref,
                params=list(c.params), tunings=c.n_tunings, wall_s=round(dt, 1), gamma=c.gamma,

@@ -5,6 +5,7 @@ import numpy as np
 from _common import Kb_all, W, m  # the mission, the CLI's target gains, the bundled weights
 
 from vegasim import design as D
+from vegasim.design._calibrate import _param_value
 
 t = float(sys.argv[1]); Kb = Kb_all[t]; w = W[t]
 for starts in (2, 5, 20):
@@ -13,7 +14,7 @@ for starts in (2, 5, 20):
     print(f"starts {starts}: err % {np.array2string(100*(tp.K-Kb)/abs(Kb), precision=3)} gamma {tp.gamma:.6f} start gammas {g}")
 for p in sys.argv[2:]:
     for s in (-0.05, -0.01, -0.002, 0.0, 0.002, 0.01, 0.05):
-        v = D._param_value(m, t, w, p) * np.exp(s)
+        v = _param_value(m, t, w, p) * np.exp(s)
         out = []
         for starts in (2, 5):
             tp = D.tune_point(m, t, w.replace(**{p: v}), starts=starts, seed=0)

@@ -15,6 +15,7 @@ from scipy.optimize import linprog
 
 from synthesis.hinfstruct import lft_lower
 from vegasim import design as D
+from vegasim.design._plant import _resolve_fixed
 
 om = np.concatenate([[0.0], np.logspace(-3, 3, 3000)])
 
@@ -41,7 +42,7 @@ def gordan(G):
 
 def analyse(t, w, label, h=1e-6):
     Kb = Kb_all[t]
-    h1, filt = D._resolve_fixed(m, t, "baseline", "baseline")
+    h1, filt = _resolve_fixed(m, t, "baseline", "baseline")
     P = D.design_plant(m, t, w, h1=h1, filters=filt)
     H0 = resp(P, Kb)
     Hs = []

@@ -5,10 +5,11 @@ from scipy.optimize import nnls
 src = open("scripts/calibration_evidence/stationarity.py").read().split("for t in [float(x)")[0]
 ns = {}; exec(compile(src, "q3", "exec"), ns)
 D, m, W, Kb_all, om = ns["D"], ns["m"], ns["W"], ns["Kb_all"], ns["om"]
+_resolve_fixed = ns["_resolve_fixed"]
 h = 1e-6
 for t in (5.0, 90.0):
     Kb = Kb_all[t]; w = W[t]
-    h1, filt = D._resolve_fixed(m, t, "baseline", "baseline")
+    h1, filt = _resolve_fixed(m, t, "baseline", "baseline")
     P = D.design_plant(m, t, w, h1=h1, filters=filt)
     H0 = ns["resp"](P, Kb); Hs = []
     for j in range(4):
