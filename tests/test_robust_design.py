@@ -73,6 +73,98 @@ def test_worst_case_loop_stalls_when_no_new_case():
     assert status == "stalled" and calls == [1]
 
 
+class _ToyProblem:
+    """A robust_point problem whose 'tuning' moves Kp by +1 from its start and whose worst-case
+    search (patched below) reads a violation off Kp: enough to follow robust_point's choices
+    without a plant."""
+
+    t, mission, modes, point = 50.0, None, 2, None
+
+    def __init__(self, load=None):
+        self.load = load
+        self.tunes = 0
+
+    def with_gains(self, K):
+        return np.asarray(K, float)
+
+    def tune(self, models, K0, starts, seed, max_iter):
+        import types
+
+        self.tunes += 1
+        return types.SimpleNamespace(K=np.asarray(K0, float) + np.array([1.0, 0, 0, 0]), gamma=2.0 + self.tunes)
+
+    def nominal_failures(self, point):
+        return []
+
+
+def _toy_search(violation_of_kp):
+    """A worst_case_search stand-in: one case (flag dTc = 1) whose LF-GM misses the dispersed
+    bound by violation_of_kp(Kp) dB (met when that is negative)."""
+    from vegasim.analysis import WorstCaseSearch
+    from vegasim.analysis._dispersed import ALL_FLAGS
+
+    req = nominal_requirements(vegasim.load_mission("vv05-like"), "dispersed")
+
+    def search(mission, t, point, **kw):
+        v = float(violation_of_kp(float(point[0])))
+        row = {f: 0.0 for f in ALL_FLAGS} | {"dTc": 1.0, "source": "corner", "stable": True, "violation": v,
+                                               "lf_gm_db": req["lf_gm_db_min"] - v, "dm_s": 1.0, "hf_gm_db": -20.0,
+                                               "gmf_db": -20.0, "dmf_s": 1.0}
+        return WorstCaseSearch(t, pd.DataFrame([row]), req)
+    return search
+
+
+def test_robust_point_keeps_a_start_that_meets_every_requirement(monkeypatch):
+    """Start gains whose search finds no violation are kept without a tuning when the point has no
+    load goal (status "kept", gamma NaN: nothing tuned); with a load goal, or with
+    keep_met_start=False, the point is designed."""
+    import vegasim.analysis
+    from vegasim.design import LoadGoal, RobustSettings
+    from vegasim.design._robust_loop import robust_point
+
+    monkeypatch.setattr(vegasim.analysis, "worst_case_search", _toy_search(lambda kp: -1.0))
+    K0 = [0.5, 0.2, -1e-4, -1e-3]
+    p = _ToyProblem()
+    r = robust_point(p, RobustSettings(max_iter=2), K0=K0, models=[{}])
+    assert r.status == "kept" and p.tunes == 0 and np.array_equal(r.K, K0) and np.isnan(r.gamma)
+    assert "meet every requirement" in r.note and len(r.iterations) == 1
+    for prob, s in ((_ToyProblem(load=LoadGoal()), RobustSettings(max_iter=2)),
+                    (_ToyProblem(), RobustSettings(max_iter=2, keep_met_start=False))):
+        r = robust_point(prob, s, K0=K0, models=[{}])
+        assert r.status == "met" and prob.tunes == 1 and r.K[0] == pytest.approx(1.5) and r.note == ""
+
+
+def test_robust_point_never_returns_a_law_more_violating_than_its_start(monkeypatch):
+    """When the loop ends unmet (here: stalled, every design violating more than the start), the
+    least violating of the start and the designs is returned, with a note saying so; when a later
+    design is the least violating, it is returned as before."""
+    import vegasim.analysis
+    from vegasim.design import RobustSettings
+    from vegasim.design._robust_loop import robust_point
+
+    K0 = [0.5, 0.2, -1e-4, -1e-3]
+    # the start violates by 0.2 dB, each design (Kp = 1.5, 2.5, ...) by 1 dB
+    monkeypatch.setattr(vegasim.analysis, "worst_case_search", _toy_search(lambda kp: 0.2 if kp < 1 else 1.0))
+    p = _ToyProblem()
+    r = robust_point(p, RobustSettings(max_iter=3), K0=K0, models=[{}])
+    assert r.status == "stalled" and p.tunes == 2  # the second design found the same case again
+    assert np.array_equal(r.K, K0) and np.isnan(r.gamma) and "start gains kept" in r.note
+    assert float(r.search.worst["violation"]) == pytest.approx(0.2)
+    # designs improving on the start (1 dB, then 0.5, then 0.1): the last design stands
+    monkeypatch.setattr(vegasim.analysis, "worst_case_search",
+                        _toy_search(lambda kp: {0.5: 1.0, 1.5: 0.5}.get(kp, 0.1)))
+    p = _ToyProblem()
+    r = robust_point(p, RobustSettings(max_iter=1), K0=K0, models=[{}])
+    assert r.status == "iterations" and r.K[0] == pytest.approx(2.5) and r.note == "" and r.gamma == 4.0
+    # the first design the least violating (1, 0.1, then 0.5): it is returned with its own gamma
+    monkeypatch.setattr(vegasim.analysis, "worst_case_search",
+                        _toy_search(lambda kp: {0.5: 1.0, 1.5: 0.1}.get(kp, 0.5)))
+    p = _ToyProblem()
+    r = robust_point(p, RobustSettings(max_iter=1), K0=K0, models=[{}])
+    assert r.status == "iterations" and r.K[0] == pytest.approx(1.5) and r.gamma == 3.0 and "design 1 kept" in r.note
+    assert float(r.search.worst["violation"]) == pytest.approx(0.1)
+
+
 # ---------------------------------------------------------------- design plant at flags and as an LFT
 
 def test_design_plant_lft_equals_the_direct_plant(m, base):

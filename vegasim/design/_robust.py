@@ -130,6 +130,13 @@ class RobustSettings:
         hinfstruct ``max_iter`` of each tuning (an infeasible goal set ends there, not later).
     seed : int
         Seed of the models, the starts and the Monte Carlo.
+    keep_met_start : bool
+        A point without a load goal whose start gains (the baseline's) already meet every
+        requirement of the worst-case search and every nominal check is kept at them (status
+        ``"kept"``): the robust augmentation changes the law only where a requirement or the load
+        asks it. Default True: over the 2 x 2000 campaigns the multi-model objective's optimum at
+        such a point (30 s, 90 s) raises the attitude-error peaks (the robust design of 2026-12-24:
+        +7.1 % over all runs, beyond the 5 % that issue 25 allows), with no requirement to buy.
     """
 
     samples: int = 6
@@ -142,6 +149,7 @@ class RobustSettings:
     time_budget: float = math.inf
     sqp_iter: int = 120
     seed: int = 0
+    keep_met_start: bool = True
 
 
 @dataclass(frozen=True)

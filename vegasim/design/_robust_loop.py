@@ -141,7 +141,11 @@ class RobustPoint:
         Exact worst norm over the models of the last tuning.
     status : str
         ``"met"`` (the last search found no violation), ``"kept"`` (the point is held at its start
-        gains), ``"iterations"``, ``"time budget"``, ``"stalled"``.
+        gains: they meet every requirement and the point has no load goal,
+        :attr:`RobustSettings.keep_met_start`), ``"iterations"``, ``"time budget"``, ``"stalled"``.
+    note : str
+        Why the returned gains are not the last design's (empty when they are): the start kept, or
+        the start or an earlier design chosen because it violates the requirements less.
     models : list of dict
         The models of the last tuning (the nominal first).
     iterations : list of RobustIteration
@@ -159,6 +163,7 @@ class RobustPoint:
     iterations: list
     search: object = field(default=None, repr=False, compare=False)
     seconds: float = 0.0
+    note: str = ""
 
     def worst_cases(self) -> pd.DataFrame:
         """The worst cases added at each iteration.
@@ -179,9 +184,15 @@ def robust_point(problem: RobustProblem, settings: RobustSettings = RobustSettin
                  log: Callable[[str], None] | None = None, models: Sequence[dict] | None = None) -> RobustPoint:
     """The worst-case loop of one point (module docstring).
 
-    The first design over the nominal plant and ``settings.samples`` seeded dispersed models from
-    ``K0`` and random starts, then re-tunes from the current gains with the worst cases added
-    (:func:`worst_case_loop`, :func:`vegasim.analysis.worst_case_search`).
+    The start gains ``K0`` are searched first. Without a load goal, start gains that meet every
+    requirement (no violating case, no nominal failure) are kept
+    (:attr:`RobustSettings.keep_met_start`). Otherwise the first design over the nominal plant and
+    ``settings.samples`` seeded dispersed models from ``K0`` and random starts, then re-tunes from
+    the current gains with the worst cases added (:func:`worst_case_loop`,
+    :func:`vegasim.analysis.worst_case_search`). A loop that ends without meeting the requirements
+    returns the least violating of the start and its designs (:func:`_least_violating`): the
+    robust design never hands back a law that violates the dispersed requirements more than the
+    one it started from.
 
     Parameters
     ----------
@@ -223,13 +234,24 @@ def robust_point(problem: RobustProblem, settings: RobustSettings = RobustSettin
         state["tune_s"] = time.monotonic() - ti
         return tp.K
 
-    def search(K):
+    def searched(K):
         pt = problem.with_gains(K)
         ws = worst_case_search(problem.mission, t, pt, corners=s.corners, mu=bool(s.mu_omega), n_mc=s.n_mc,
                                seed=s.seed, mu_omega=s.mu_omega, modes=problem.modes)
+        return ws, problem.nominal_failures(pt)
+
+    start_ws, start_nf = searched(K0)
+    if s.keep_met_start and problem.load is None and not len(start_ws.worst_per_margin()) and not start_nf:
+        it0 = RobustIteration(np.asarray(K0, float).copy(), math.nan, len(models), 0.0, start_ws.summary(), [], [])
+        return RobustPoint(float(t), np.asarray(K0, float), math.nan, "kept", models, [it0], start_ws,
+                           time.monotonic() - t0, "the start gains meet every requirement (no load goal)")
+    searches: list = []
+
+    def search(K):
+        ws, nf = searched(K)
         state["search"] = ws
+        searches.append((ws, nf))
         bad = ws.worst_per_margin()
-        nf = problem.nominal_failures(pt)
         found = [(float(r["violation"]), _flags_of(r)) for _, r in bad.iterrows()]
         # a nominal failure (at the point or between) has no case to add: the goals already hold it
         iters.append(RobustIteration(np.asarray(K, float).copy(), float(state["gamma"]), len(state["models"]),
@@ -248,8 +270,36 @@ def robust_point(problem: RobustProblem, settings: RobustSettings = RobustSettin
     # the added cases of each iteration: those the next design used
     iters = [dataclasses.replace(it, added=[a for a in it.added if any(_same_case(_strip(a), m) for m in models)])
              for it in iters]
-    return RobustPoint(float(t), np.asarray(K, float), float(state["gamma"]), status, models, iters,
-                       state["search"], time.monotonic() - t0)
+    gamma, ws, note = float(state["gamma"]), state["search"], ""
+    if status != "met":
+        k = _least_violating([(start_ws, start_nf)] + searches)
+        if k != len(searches):  # not the last design
+            worst = [_worst(w, nf) for w, nf in [(start_ws, start_nf)] + searches]
+            what = "the start gains" if k == 0 else f"design {k}"
+            note = (f"{status}: {what} kept, the least violating (worst {worst[k][1]:.3g} against the last design's "
+                    f"{worst[-1][1]:.3g})")
+            K, ws = (K0, start_ws) if k == 0 else (iters[k - 1].K, searches[k - 1][0])
+            gamma = math.nan if k == 0 else iters[k - 1].gamma
+    return RobustPoint(float(t), np.asarray(K, float), gamma, status, models, iters, ws, time.monotonic() - t0,
+                       note)
+
+
+def _worst(ws, nominal_failures) -> tuple:
+    """The rank of a searched law: (nominal checks missed, largest violation of the search)."""
+    return (len(nominal_failures), float(ws.worst["violation"]) if len(ws.cases) else -math.inf)
+
+
+def _least_violating(searched: Sequence[tuple]) -> int:
+    """The index of the least violating of ``(search, nominal_failures)`` pairs: fewest nominal
+    checks missed, then the smallest largest violation; a tie within 1e-9 goes to the later one
+    (the loop's own result first)."""
+    ranks = [_worst(ws, nf) for ws, nf in searched]
+    best = len(ranks) - 1
+    for i in range(len(ranks) - 2, -1, -1):
+        a, b = ranks[i], ranks[best]
+        if a[0] < b[0] or (a[0] == b[0] and a[1] < b[1] - 1e-9):
+            best = i
+    return best
 
 
 def _flags_of(row) -> dict:

@@ -258,8 +258,10 @@ def robust_schedule(mission: Mission, weights: dict, wind: str = "severe", setti
     for r, c, summ in run([job(t) for t in times if t not in kept], "robust design"):
         results[r.t] = r
         cases[r.t] = c
-        say(f"t = {r.t:g} s: {r.status} after {len(r.iterations)} design(s), {len(r.models)} models, "
-            f"{r.seconds:.0f} s; gains {np.array2string(r.K, precision=4)}; search {summ}")
+        say(f"t = {r.t:g} s: kept at the start gains, {r.seconds:.0f} s; search {summ}" if r.status == "kept" else
+            f"t = {r.t:g} s: {r.status} after {len(r.iterations)} design(s), {len(r.models)} models, "
+            f"{r.seconds:.0f} s; gains {np.array2string(r.K, precision=4)}; search {summ}"
+            + (f" ({r.note})" if r.note else ""))
 
     def schedule_now():
         pts = []

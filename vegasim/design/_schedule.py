@@ -559,9 +559,9 @@ class DesignResult:
         wc = []
         for t, r in sorted(rs.points.items()):
             rec["points"][f"{t:g}"] = {
-                "status": r.status, "K": [float(k) for k in r.K], "gamma": r.gamma, "models": len(r.models),
-                "seconds": r.seconds,
-                "iterations": [{"K": [float(k) for k in it.K], "gamma": it.gamma, "models": it.models,
+                "status": r.status, "note": r.note, "K": [float(k) for k in r.K], "gamma": _finite(r.gamma),
+                "models": len(r.models), "seconds": r.seconds,
+                "iterations": [{"K": [float(k) for k in it.K], "gamma": _finite(it.gamma), "models": it.models,
                                 "tune_seconds": it.seconds, "search": it.search,
                                 "nominal_failures": it.nominal_failures, "added": len(it.added)}
                                for it in r.iterations]}
@@ -589,6 +589,11 @@ class DesignResult:
                         for name, res in c.mu.items()})
             files += ["requirements.csv", "dispersed.csv", "mu_points.csv", "mu_worst_cases.json"]
         return files
+
+
+def _finite(x: float):
+    """``x``, or None (JSON null) when it is not finite (a kept point has no tuned gamma)."""
+    return float(x) if math.isfinite(x) else None
 
 
 def tune_design(inputs: DesignInputs, starts: int = 5, seed: int = 0, workers: int = 2, hard_goals: bool = True,
