@@ -70,7 +70,8 @@ def _tune(m, args, inputs, out) -> int:
         from ..design import RobustSettings
 
         settings = RobustSettings(samples=args.samples, max_iter=args.iterations, n_mc=args.mc, seed=args.seed,
-                                  time_budget=args.time_budget, starts=min(args.starts, 2))
+                                  time_budget=args.time_budget, starts=min(args.starts, 2),
+                                  keep_met_start=not args.redesign_met)
     load = "default"
     if robust and args.load_gain is not None:
         from ..design import LoadGoal
@@ -181,8 +182,11 @@ def register(sub, common) -> None:
     sp.add_argument("--time-budget", type=float, default=float("inf"), metavar="S",
                     help="robust: seconds per point after which no new worst-case iteration starts (default none: "
                          "a budget makes the design depend on the machine's speed)")
+    sp.add_argument("--redesign-met", action="store_true",
+                    help="robust: design every point, also one without a load goal whose baseline gains already meet "
+                         "every requirement (default: such a point keeps the baseline; RobustSettings.keep_met_start)")
     sp.add_argument("--load-gain", type=nonnegative_float, default=None, metavar="G",
-                    help="robust: weight of the load channel at 40-60 s, Qalpha_max / G allowed per 10 m/s of wind "
+                    help="robust: weight of the load channel at 30-60 s, Qalpha_max / G allowed per 10 m/s of wind "
                          "below 1 rad/s (default 64, from the load front in results/load_front; 0: no load channel)")
     sp.add_argument("--refine-load", action="store_true",
                     help="robust: then tune the gains of --refine-points on nonlinear flights for the Qalpha peak, the "

@@ -30,9 +30,14 @@ from ._weights import GAINS, DesignWeights
 __all__ = ["LOAD_WINDOW", "LoadGoal", "BetweenGoal", "RobustSettings", "RobustProblem", "between_constraints",
            "fold_gain"]
 
-#: the design times [s] where the robust design asks for load relief (paper Sec. 4.2.2: "about the
-#: maximum dynamic pressure region (t = 40-60 s)")
-LOAD_WINDOW = (40.0, 60.0)
+#: the design times [s] where the robust design asks for load relief. The paper (Sec. 4.2.2) asks
+#: for it "about the maximum dynamic pressure region (t = 40-60 s)"; here the window starts at 30 s
+#: because three of the four design profiles peak in Qalpha at 15-35 s (issue 25: design for the
+#: load where the campaigns' peaks fall). Over 4 x 500 dispersed flights (seed 1, not the bundled
+#: campaigns' seed 0) the load goal at 30 s moves the mean Qalpha peak from -0.9 % to -1.4 % and its
+#: 2-norm from -2.0 % to -3.5 % against the baseline, every nominal margin met (docs/results.md).
+#: At 20 s the loop stalls and keeps the baseline (RobustPoint.note).
+LOAD_WINDOW = (30.0, 60.0)
 
 
 @dataclass(frozen=True)

@@ -642,7 +642,7 @@ def tune_design(inputs: DesignInputs, starts: int = 5, seed: int = 0, workers: i
         :func:`vegasim.sim.flight_set_objective`, and its settings), the robust design's models and
         its searches' tightest cases as dispersed constraint cases; before the check.
     load : vegasim.design.LoadGoal or None
-        Robust design: the load channel at the points of the load window (40-60 s); ``None``: none;
+        Robust design: the load channel at the points of the load window (30-60 s, ``LOAD_WINDOW``); ``None``: none;
         default ``LoadGoal()``. Recorded in ``robust.json``.
 
     Returns

@@ -911,7 +911,8 @@ def build_stages(context: Context) -> list[Stage]:
             ("wind-severe", "wind design, severe Dryden level, Table 2 margins as hard goals",
              "Sec. 4.1.3, Fig. 12-13", "severe-wind design (Sec. 4.1)"),
             ("robust", "robust design: multi-model structured H-infinity with a worst-case loop, load channel "
-             "at 40-60 s, t = 5 s kept at the baseline", "Sec. 4.2.1-4.2.2, Fig. 15-16", "robust design (Sec. 4.2)")]
+             "at 30-60 s, t = 5 s kept at the baseline, other points kept where the baseline meets every "
+             "requirement", "Sec. 4.2.1-4.2.2, Fig. 15-16", "robust design (Sec. 4.2)")]
     for name, title, paper, what in tune:
         wind = name != "legacy"
         outs = (f"tune/{name}/gains.csv", f"tune/{name}/weights.json", f"tune/{name}/comparison.csv",
