@@ -32,11 +32,16 @@ __all__ = ["LOAD_WINDOW", "LoadGoal", "BetweenGoal", "RobustSettings", "RobustPr
 
 #: the design times [s] where the robust design asks for load relief. The paper (Sec. 4.2.2) asks
 #: for it "about the maximum dynamic pressure region (t = 40-60 s)"; here the window starts at 30 s
-#: because three of the four design profiles peak in Qalpha at 15-35 s (issue 25: design for the
-#: load where the campaigns' peaks fall). Over 4 x 500 dispersed flights (seed 1, not the bundled
-#: campaigns' seed 0) the load goal at 30 s moves the mean Qalpha peak from -0.9 % to -1.4 % and its
-#: 2-norm from -2.0 % to -3.5 % against the baseline, every nominal margin met (docs/results.md).
-#: At 20 s the loop stalls and keeps the baseline (RobustPoint.note).
+#: because the campaigns' Qalpha peaks fall there too (issue 25: design for the load where they
+#: fall). Over 60 dispersed baseline flights per profile with moderate turbulence the peaks fall at
+#: 48 s (kourou-strong-10.5km, all), 56 s (kourou-moderate-14km, all), 30 s or 64 s
+#: (kourou-strong-18.5km: 38 % before 35 s, 55 % after 60 s) and 27 s (kourou-moderate-22km: 87 %
+#: before 35 s, in the transonic turbulence). Over 4 x 500 dispersed flights (seed 1, not the
+#: bundled campaigns' seed 0; scripts/compare_schedules.py, results/robust_choices/compare.csv) the
+#: design with its 30 s point under the load goal cuts the mean Qalpha peak by 1.4 % and its 2-norm
+#: by 3.5 % against the baseline, and raises the attitude-error peak by 2.1 %, where the former
+#: design (30 s without the load goal: Kp -9 %, Kd -18 %; 20 s its stalled design) gave -0.5 %,
+#: -1.5 % and +7.1 %. At 20 s the loop stalls and keeps the baseline (RobustPoint.note).
 LOAD_WINDOW = (30.0, 60.0)
 
 
@@ -139,9 +144,9 @@ class RobustSettings:
         A point without a load goal whose start gains (the baseline's) already meet every
         requirement of the worst-case search and every nominal check is kept at them (status
         ``"kept"``): the robust augmentation changes the law only where a requirement or the load
-        asks it. Default True: over the 2 x 2000 campaigns the multi-model objective's optimum at
-        such a point (30 s, 90 s) raises the attitude-error peaks (the robust design of 2026-12-24:
-        +7.1 % over all runs, beyond the 5 % that issue 25 allows), with no requirement to buy.
+        asks it. Default True. In the bundled design that is 90 s, where designing anyway
+        (``vega tune --redesign-met``) changes no campaign mean by more than 0.1 %
+        (``results/robust_choices/compare.csv``) and costs 40 s instead of 15 s.
     """
 
     samples: int = 6
