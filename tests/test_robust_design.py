@@ -106,11 +106,13 @@ def _toy_search(violation_of_kp):
     req = nominal_requirements(vegasim.load_mission("vv05-like"), "dispersed")
 
     def search(mission, t, point, **kw):
+        search.calls += 1
         v = float(violation_of_kp(float(point[0])))
         row = {f: 0.0 for f in ALL_FLAGS} | {"dTc": 1.0, "source": "corner", "stable": True, "violation": v,
                                                "lf_gm_db": req["lf_gm_db_min"] - v, "dm_s": 1.0, "hf_gm_db": -20.0,
                                                "gmf_db": -20.0, "dmf_s": 1.0}
         return WorstCaseSearch(t, pd.DataFrame([row]), req)
+    search.calls = 0
     return search
 
 
@@ -122,16 +124,19 @@ def test_robust_point_keeps_a_start_that_meets_every_requirement(monkeypatch):
     from vegasim.design import LoadGoal, RobustSettings
     from vegasim.design._robust_loop import robust_point
 
-    monkeypatch.setattr(vegasim.analysis, "worst_case_search", _toy_search(lambda kp: -1.0))
+    search = _toy_search(lambda kp: -1.0)
+    monkeypatch.setattr(vegasim.analysis, "worst_case_search", search)
     K0 = [0.5, 0.2, -1e-4, -1e-3]
     p = _ToyProblem()
     r = robust_point(p, RobustSettings(max_iter=2), K0=K0, models=[{}])
     assert r.status == "kept" and p.tunes == 0 and np.array_equal(r.K, K0) and np.isnan(r.gamma)
-    assert "meet every requirement" in r.note and len(r.iterations) == 1
+    assert "meet every requirement" in r.note and len(r.iterations) == 1 and search.calls == 1
     for prob, s in ((_ToyProblem(load=LoadGoal()), RobustSettings(max_iter=2)),
                     (_ToyProblem(), RobustSettings(max_iter=2, keep_met_start=False))):
+        search.calls = 0
         r = robust_point(prob, s, K0=K0, models=[{}])
         assert r.status == "met" and prob.tunes == 1 and r.K[0] == pytest.approx(1.5) and r.note == ""
+        assert search.calls == 1  # the design's search only: no rule reads the start's here
 
 
 def test_robust_point_never_returns_a_law_more_violating_than_its_start(monkeypatch):

@@ -184,9 +184,8 @@ def robust_point(problem: RobustProblem, settings: RobustSettings = RobustSettin
                  log: Callable[[str], None] | None = None, models: Sequence[dict] | None = None) -> RobustPoint:
     """The worst-case loop of one point (module docstring).
 
-    The start gains ``K0`` are searched first. Without a load goal, start gains that meet every
-    requirement (no violating case, no nominal failure) are kept
-    (:attr:`RobustSettings.keep_met_start`). Otherwise the first design over the nominal plant and
+    Without a load goal, the start gains ``K0`` are searched first, and kept if they meet every
+    requirement (no violating case, no nominal failure; :attr:`RobustSettings.keep_met_start`). Otherwise the first design over the nominal plant and
     ``settings.samples`` seeded dispersed models from ``K0`` and random starts, then re-tunes from
     the current gains with the worst cases added (:func:`worst_case_loop`,
     :func:`vegasim.analysis.worst_case_search`). A loop that ends without meeting the requirements
@@ -240,11 +239,13 @@ def robust_point(problem: RobustProblem, settings: RobustSettings = RobustSettin
                                seed=s.seed, mu_omega=s.mu_omega, modes=problem.modes)
         return ws, problem.nominal_failures(pt)
 
-    start_ws, start_nf = searched(K0)
-    if s.keep_met_start and problem.load is None and not len(start_ws.worst_per_margin()) and not start_nf:
-        it0 = RobustIteration(np.asarray(K0, float).copy(), math.nan, len(models), 0.0, start_ws.summary(), [], [])
-        return RobustPoint(float(t), np.asarray(K0, float), math.nan, "kept", models, [it0], start_ws,
-                           time.monotonic() - t0, "the start gains meet every requirement (no load goal)")
+    start = None  # the start's (search, nominal failures), searched only where a rule reads it
+    if s.keep_met_start and problem.load is None:
+        start = searched(K0)
+        if not len(start[0].worst_per_margin()) and not start[1]:
+            it0 = RobustIteration(np.asarray(K0, float).copy(), math.nan, len(models), 0.0, start[0].summary(), [], [])
+            return RobustPoint(float(t), np.asarray(K0, float), math.nan, "kept", models, [it0], start[0],
+                               time.monotonic() - t0, "the start gains meet every requirement (no load goal)")
     searches: list = []
 
     def search(K):
@@ -272,28 +273,28 @@ def robust_point(problem: RobustProblem, settings: RobustSettings = RobustSettin
              for it in iters]
     gamma, ws, note = float(state["gamma"]), state["search"], ""
     if status != "met":
-        k = _least_violating([(start_ws, start_nf)] + searches)
+        start = start or searched(K0)
+        ranks = [_rank(*c) for c in [start] + searches]
+        k = _least_violating(ranks)
         if k != len(searches):  # not the last design
-            worst = [_worst(w, nf) for w, nf in [(start_ws, start_nf)] + searches]
             what = "the start gains" if k == 0 else f"design {k}"
-            note = (f"{status}: {what} kept, the least violating (worst {worst[k][1]:.3g} against the last design's "
-                    f"{worst[-1][1]:.3g})")
-            K, ws = (K0, start_ws) if k == 0 else (iters[k - 1].K, searches[k - 1][0])
+            note = (f"{status}: {what} kept, the least violating (worst {ranks[k][1]:.3g} against the last design's "
+                    f"{ranks[-1][1]:.3g})")
+            K, ws = (K0, start[0]) if k == 0 else (iters[k - 1].K, searches[k - 1][0])
             gamma = math.nan if k == 0 else iters[k - 1].gamma
     return RobustPoint(float(t), np.asarray(K, float), gamma, status, models, iters, ws, time.monotonic() - t0,
                        note)
 
 
-def _worst(ws, nominal_failures) -> tuple:
+def _rank(ws, nominal_failures) -> tuple:
     """The rank of a searched law: (nominal checks missed, largest violation of the search)."""
     return (len(nominal_failures), float(ws.worst["violation"]) if len(ws.cases) else -math.inf)
 
 
-def _least_violating(searched: Sequence[tuple]) -> int:
-    """The index of the least violating of ``(search, nominal_failures)`` pairs: fewest nominal
-    checks missed, then the smallest largest violation; a tie within 1e-9 goes to the later one
-    (the loop's own result first)."""
-    ranks = [_worst(ws, nf) for ws, nf in searched]
+def _least_violating(ranks: Sequence[tuple]) -> int:
+    """The index of the least violating of :func:`_rank` ranks: fewest nominal checks missed, then
+    the smallest largest violation; a tie within 1e-9 goes to the later one (the loop's own result
+    first)."""
     best = len(ranks) - 1
     for i in range(len(ranks) - 2, -1, -1):
         a, b = ranks[i], ranks[best]
