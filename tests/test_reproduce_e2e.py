@@ -1,6 +1,6 @@
 """``vega reproduce --quick`` end to end: every figure and table its report names exists, the HTML
 renders in a real browser, a kill in the middle of a stage resumes to the same report, and one
-changed input re-runs only the stages that depend on it.
+changed input makes stale only the stages that depend on it (the plan) and re-runs them (a run).
 
 Minutes, not seconds: marked ``reproduce`` and run as a CI step of its own (``python -m pytest -m
 reproduce``; ``.ci/run``). One uninterrupted quick run (the module's fixture) is the reference;
@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 
 from test_reproduce import _chromium, check_page_in_browser
+from vegasim.environment.wind import DESIGN_PROFILES
 
 pytestmark = pytest.mark.reproduce
 
@@ -27,6 +28,8 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 #: the sections of REPORT.md that change from run to run: when it was written, and what each stage
 #: did in this run and how long it took
 VOLATILE = ("Written ", "## Stages")
+#: the design wind profiles, the campaigns' (their folders are named <profile>+moderate)
+PROFILES = tuple(DESIGN_PROFILES)
 
 
 def _vega(*args, cwd, check=True, **kw):
@@ -154,10 +157,15 @@ def test_kill_in_a_stage_then_resume_gives_the_same_report(quick, tmp_path):
 
 
 def test_one_changed_input_reruns_only_its_dependents(quick, tmp_path):
-    """Recalibrated legacy weights (one weight of one point changed): the designs that read them run
-    again (the wind designs; with --quick the legacy design too, which then tunes with the stored
-    calibration) and what depends on their gains; the ascent, the LFT, the baseline and the
-    baseline's margins, mu and campaigns do not; the report's stage table says which ran and why."""
+    """Recalibrated legacy weights (one weight of one point changed).
+
+    ``--plan`` (nothing run) names the designs that read them (the wind and robust designs; with
+    --quick the legacy design too, which then tunes with the stored calibration) as stale, what
+    depends on their gains as waiting on them, and the ascent, the LFT, the baseline and the
+    baseline's margins, mu and campaigns as up to date. A run of the legacy chain (``--only``: the
+    full dependent set would re-tune the robust design, minutes of CI for no other check) re-runs
+    exactly what the plan said, records why in the report's stage table, and the next plan sees
+    the legacy gains it changed: the legacy campaigns it did not run are now stale."""
     import vegasim
     from vegasim.design import save_legacy_weights
     from vegasim.mission import mission_folder
@@ -172,15 +180,40 @@ def test_one_changed_input_reruns_only_its_dependents(quick, tmp_path):
     save_legacy_weights(vegasim.load_mission(mission), f)
     c = tmp_path / "C"
     shutil.copytree(out, c)
-    res = _vega("reproduce", "--quick", "--mission", str(mission), "--out", str(c), cwd=root)
+    args = ("reproduce", "--quick", "--mission", str(mission), "--out", str(c))
+    baseline_chain = ("trajectory", "figures", "winds", "lft", "baseline", "margins-baseline", "mu-baseline",
+                      "worst-case-baseline", *(f"campaign-baseline-{p}" for p in PROFILES))
+
+    def plan():
+        lines = _vega(*args, "--plan", cwd=root).stdout.splitlines()
+        return {ln.split()[0]: ln.split(None, 1)[1] for ln in lines if ln.strip()}
+
+    before = plan()
+    for st in ("mission", "tune-legacy", "tune-wind-moderate", "tune-wind-severe", "tune-robust"):
+        assert before[st].startswith("will run       inputs changed: legacy_weights"), (st, before[st])
+    for st in ("margins-legacy", "margins-robust", "mu-robust", "fig19", *(f"campaign-legacy-{p}" for p in PROFILES)):
+        assert before[st].startswith("after upstream runs if "), (st, before[st])
+    for st in baseline_chain:
+        assert before[st].startswith("up to date"), (st, before[st])
+    assert (c / "reproduce.json").read_text() == (out / "reproduce.json").read_text()  # --plan wrote nothing
+
+    only = ("margins-legacy", f"campaign-legacy-{PROFILES[0]}")
+    res = _vega(*args, "--only", *only, cwd=root)
     status = dict(re.findall(r"\[\s*\d+/\d+\] (\S+)\s+(ran|resumed|skipped)", res.stdout))
-    assert status["tune-wind-moderate"] == status["tune-wind-severe"] == status["tune-legacy"] == "ran"
-    for st in ("trajectory", "figures", "winds", "lft", "baseline", "margins-baseline", "mu-baseline",
-               "worst-case-baseline", *(f"campaign-baseline-{p}" for p in ("kourou-strong-10.5km", "kourou-moderate-14km",
-                                                                           "kourou-strong-18.5km", "kourou-moderate-22km"))):
-        assert status[st] == "skipped", (st, res.stdout)
+    assert {k for k, v in status.items() if v == "ran"} == {"mission", "tune-legacy", *only}, res.stdout
+    assert status["baseline"] == "skipped", res.stdout  # needed by the legacy margins, inputs unchanged
     stages = (c / "REPORT.md").read_text().split("## Stages", 1)[1]
-    assert re.search(r"`tune-wind-severe` .*\| ran \| inputs changed: legacy_weights", stages)
+    assert re.search(r"`tune-legacy` .*\| ran \| inputs changed: legacy_weights", stages)
+    assert re.search(r"`margins-legacy` .*\| ran \| inputs changed: tune-legacy's outputs", stages)
+    assert re.search(r"`tune-robust` .*\| skipped \| not selected \(--only\)", stages)
+
+    after = plan()
+    for st in ("mission", "tune-legacy", *only, *baseline_chain):
+        assert after[st].startswith("up to date"), (st, after[st])
+    for st in ("tune-wind-moderate", "tune-wind-severe", "tune-robust"):
+        assert after[st].startswith("will run       inputs changed: legacy_weights"), (st, after[st])
+    for p in PROFILES[1:]:  # the legacy gains changed: their other campaigns are stale, not waiting
+        assert after[f"campaign-legacy-{p}"].startswith("will run       inputs changed: upstream:tune-legacy"), p
 
 
 def test_the_campaigns_on_a_dask_scheduler_give_the_same_records(quick, tmp_path, monkeypatch):
