@@ -273,6 +273,24 @@ def test_source_digest_follows_code_not_documentation(tmp_path):
     assert source_digest([pkg], exclude=["pkg/m.py"]) == source_digest([tmp_path / "nothing"])
 
 
+
+def test_the_code_digest_leaves_out_the_missions_scripts(tmp_path):
+    """A bundled mission's ``derive_tables.py`` writes that mission's data, which the mission digest
+    holds: its code in the stages' code digest would re-run every stage of every mission. A module
+    of the package still counts; a ``.py`` file that is not a mission script is not left out."""
+    from vegasim.reproduce._run import _NOT_IN_DIGEST
+
+    pkg = tmp_path / "vegasim"
+    (pkg / "missions" / "other-like").mkdir(parents=True)
+    (pkg / "m.py").write_text("def f(x):\n    return x + 1\n")
+    script = pkg / "missions" / "other-like" / "derive_tables.py"
+    script.write_text("SHAPE = [1.0, 0.5]\n")
+    d0 = source_digest([pkg], exclude=_NOT_IN_DIGEST)
+    script.write_text("SHAPE = [1.0, 0.4, 0.2]\n")
+    assert source_digest([pkg], exclude=_NOT_IN_DIGEST) == d0
+    (pkg / "missions_util.py").write_text("X = 1\n")  # a sibling name, not under missions/
+    assert source_digest([pkg], exclude=_NOT_IN_DIGEST) != d0
+
 def test_mission_digest_keeps_the_legacy_weights_apart(tmp_path):
     import vegasim
     from vegasim.design import save_legacy_weights

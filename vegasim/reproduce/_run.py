@@ -22,10 +22,13 @@ __all__ = ["reproduce", "plan", "ReproduceResult", "default_out", "code_digest",
 
 #: the report files written into the output folder
 REPORT_FILES = ("REPORT.md", "report.html")
-#: modules left out of the stages' code digest: the command line, and the report (which is rewritten
-#: at every run, so a change of its layout re-runs no computation)
+#: modules left out of the stages' code digest: the command line, the report (which is rewritten
+#: at every run, so a change of its layout re-runs no computation) and the bundled missions' scripts
+#: (their ``derive_tables.py`` writes the mission's data files, which enter every stage's key through
+#: the mission digest, :func:`vegasim.sim.mission_files`; editing another mission's script re-runs
+#: nothing of this one)
 _NOT_IN_DIGEST = ("vegasim/cli", "vegasim/reproduce/_report.py", "vegasim/reproduce/_claims.py",
-                  "vegasim/reproduce/_html.py")
+                  "vegasim/reproduce/_html.py", "vegasim/missions")
 
 
 @dataclasses.dataclass(frozen=True)
