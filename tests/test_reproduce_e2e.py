@@ -206,6 +206,8 @@ def test_one_changed_input_reruns_only_its_dependents(quick, tmp_path):
     assert re.search(r"`tune-legacy` .*\| ran \| inputs changed: legacy_weights", stages)
     assert re.search(r"`margins-legacy` .*\| ran \| inputs changed: tune-legacy's outputs", stages)
     assert re.search(r"`tune-robust` .*\| skipped \| not selected \(--only\)", stages)
+    n_unselected = int(re.search(r"\[\s*\d+/(\d+)\]", res.stdout).group(1)) - len(status)  # the lines not printed
+    assert f"ran, 1 skipped with their inputs unchanged, {n_unselected} not selected (--only)" in stages, stages[:600]
 
     after = plan()
     for st in ("mission", "tune-legacy", *only, *baseline_chain):

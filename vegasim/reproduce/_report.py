@@ -575,9 +575,14 @@ def _stage_table(R: Results) -> list:
     listed = ("every stage" if len(ran) == len(R.order) else
               f"{len(ran)} stages ({', '.join(f'`{n}`' for n in ran) or 'none'})")
     load = R.summary.meta.get("load_average")
+    skipped = [n for n, s in R.summary.status.items() if s == "skipped"]
+    unselected = sum(R.summary.why.get(n, "").startswith("not selected") for n in skipped)
+    others = [f"{sum(s == k for s in R.summary.status.values())} {k}" for k in ("not run", "failed", "interrupted")
+              if k in R.summary.status.values()]
     return [Heading(2, "Stages"),
-            Para(f"This run: {listed} ran, {sum(s == 'skipped' for s in R.summary.status.values())} skipped with their "
-                 f"inputs unchanged; {total_wall:.0f} s wall clock, {total_cpu:.0f} s CPU (this process and its "
+            Para(f"This run: {listed} ran, {len(skipped) - unselected} skipped with their inputs unchanged"
+                 + (f", {unselected} not selected (--only) with their earlier outputs kept" if unselected else "")
+                 + "".join(f", {o}" for o in others) + f"; {total_wall:.0f} s wall clock, {total_cpu:.0f} s CPU (this process and its "
                  "workers)" + (f"; load average {load:.1f} on {os.cpu_count()} cores at the start (above the core "
                                "count the machine was shared and the wall clock is longer than on an idle one)"
                                if load is not None else "") + "."),
