@@ -61,9 +61,13 @@ def test_mode_terms_by_hand(mission):
     # a phase mode must stay 1 dB above 0 dB nominally
     low = types.SimpleNamespace(mode_peak_db=(0.25,), mode_dmf_s=(1.0,), mode_phase_stabilised=(True,))
     assert _mode_terms(low, req, SLACK, (1,)) == pytest.approx([0.75])
-    # at a corner (no slack) a phase mode that fell below 0 dB is read as gain-stabilised (GMf)
+    # at a corner (no slack) a phase mode must stay above 0 dB: 1 dB below costs 1 (the margins
+    # would judge it against GMf, but samples between it and the nominal flags fall between GMf and
+    # 0 dB); far below the GMf bound costs as much, not nothing
     dipped = types.SimpleNamespace(mode_peak_db=(-1.0,), mode_dmf_s=(float("inf"),), mode_phase_stabilised=(False,))
-    assert _mode_terms(dipped, dreq, None, (1,)) == pytest.approx([-1.0 - dreq["gmf_db_max"]])
+    assert _mode_terms(dipped, dreq, None, (1,)) == pytest.approx([1.0])
+    deep = types.SimpleNamespace(mode_peak_db=(-8.0,), mode_dmf_s=(float("inf"),), mode_phase_stabilised=(False,))
+    assert _mode_terms(deep, dreq, None, (1,)) == pytest.approx([8.0])
     ok = types.SimpleNamespace(mode_peak_db=(8.0,), mode_dmf_s=(dreq["dmf_s_min"] + 1e-3,), mode_phase_stabilised=(True,))
     assert _mode_terms(ok, dreq, None, (1,)) == [0.0]
 
@@ -114,3 +118,23 @@ def test_vegac_each_filter_does_its_job(vegac, t):
     assert corner_dmf(no_lp) < dreq["dmf_s_min"]
     no_notch = point_margins(vegac, t, dataclasses.replace(pt, notch_w=0.0))
     assert full.mode_peak_db[1] <= req["gmf_db_max"] < no_notch.mode_peak_db[1]
+
+
+def test_vegac_phase_mode_stays_phase_stabilised_over_the_dispersion(vegac):
+    """Mode 1, phase-stabilised, keeps its loop peak above 0 dB at the search's phase corners at
+    every design point (what the search's corner term asks), and a Monte Carlo check the search
+    never saw agrees: 50 dispersed samples (all 13 flags, seed 0) at 90 s, where a rule whose peak
+    fell below 0 dB at a corner left 4 of 50 samples between the GMf bound and 0 dB (read as
+    gain-stabilised, failing GMf; docs/results.md), all pass every dispersed bound."""
+    from vegasim.analysis import dispersed_margins
+    from vegasim.design import PHASE_CORNERS
+
+    sched = baseline_schedule(vegac)
+    for t in vegac.design_points:
+        pt = design_point(vegac, t, rule_at(vegac, t))
+        for d in PHASE_CORNERS[:2]:
+            r = point_margins(vegac, t, pt, d)
+            assert r.mode_peak_db[0] >= 0.0, (t, d, r.mode_peak_db)
+    dm = dispersed_margins(vegac, sched, n=50, seed=0, times=[90.0], progress=False)
+    s = dm.summary()
+    assert (s["pass_rate"] == 1.0).all(), s.to_string()

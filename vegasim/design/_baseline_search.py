@@ -63,7 +63,8 @@ CORNERS = tuple({"omega_q": s, "psi_pvp": 1.0, "dpsi_pvp": 1.0, "psi_ins": 1.0, 
 #: extra flag corners when a mode is phase-stabilised (:func:`rule_cost` ``phase_modes``): the phase
 #: at a mode moves with its frequency, the delay and the actuator bandwidth, and its peak is lowest
 #: with every modal-shape flag at -1; the first two corners turn the mode's phase either way (more
-#: lag: higher frequency, longer delay, slower actuator; less lag: the opposite). The third is
+#: lag: higher frequency, longer delay, slower actuator; less lag: the opposite), and there the
+#: mode's peak must stay above 0 dB (:func:`_mode_terms`). The third is
 #: :data:`CORNERS` at the nominal frequencies with the longest delay: a gain-stabilised mode between
 #: a low-pass tuned to the mode below and a notch can peak highest there, inside the frequency
 #: dispersion, not at its ends (first seen on vega-c-like as a dispersed sample above the GMf
@@ -238,17 +239,17 @@ def _mode_terms(reading, req: dict, slack: dict | None, phase_modes) -> list[flo
     """Cost terms of each bending mode of a :class:`vegasim.analysis.LoopReading` (units of slack).
 
     A mode of ``phase_modes`` (1-based) must be phase-stabilised: its band peak above 0 dB (by
-    1 dB with ``slack``) and its delay margin above the DMf bound (plus slack; 5 ms = one unit);
-    without ``slack`` (a flag corner) a mode the reading classifies as gain-stabilised
-    (``mode_phase_stabilised``: its peak below 0 dB) is judged as the margins judge it, against the
-    GMf bound. Every other mode must be gain-stabilised below the GMf
-    bound (minus slack)."""
+    1 dB with ``slack``) and its delay margin above the DMf bound (plus slack; 5 ms = one unit),
+    at a flag corner too (without ``slack``). There the margins would read a peak below 0 dB as a
+    gain-stabilised mode, against the GMf bound; but the peak moves continuously with the flags
+    from its nominal value above 0 dB, so a corner below 0 dB means dispersed samples between the
+    two whose peak lies between the GMf bound and 0 dB, which fail it (seen on vega-c-like at 90 s:
+    docs/results.md). Every other mode must be gain-stabilised below the GMf bound (minus slack)."""
     sg = slack["gmf_db_max"] if slack else 0.0
     sd = slack["dmf_s_min"] if slack else 0.0
     out = []
-    for i, (pk, dmf, phase) in enumerate(zip(reading.mode_peak_db, reading.mode_dmf_s,
-                                             reading.mode_phase_stabilised), start=1):
-        if i in phase_modes and (slack or phase):
+    for i, (pk, dmf) in enumerate(zip(reading.mode_peak_db, reading.mode_dmf_s), start=1):
+        if i in phase_modes:
             lack = max(0.0, req["dmf_s_min"] + sd - dmf) if math.isfinite(dmf) else 0.0
             out.append(max(0.0, (1.0 if slack else 0.0) - pk) + lack / 0.005)
         else:
