@@ -126,6 +126,26 @@ def test_bundled_deck():
     assert np.allclose(fresh.dcn_aft, dist.dcn_aft, rtol=1e-7, atol=1e-12)
 
 
+
+@pytest.mark.parametrize("name", ["vv05-like", "vega-c-like"])
+def test_bundled_decks_cp_is_the_volume_identity(name):
+    """Both bundled decks against slender-body theory's volume identity: with the base at the
+    reference area, CN_alpha = 2 and x_cp = L - V/S_ref (integrate x dS/dx by parts), V the volume of
+    the outline's frusta, pi h (r1^2 + r1 r2 + r2^2)/3 each: an oracle that never forms the
+    distribution. aero.csv prints 6 significant digits: half a unit in the last is at most 5e-6
+    relative."""
+    import pandas as pd
+
+    m = load_mission(name)
+    out = pd.read_csv(pathlib.Path(m.path) / "outline.csv", comment="#")
+    x, r = out["x"].to_numpy(), out["radius"].to_numpy()
+    vol = float(np.sum(np.pi * np.diff(x) * (r[:-1] ** 2 + r[:-1] * r[1:] + r[1:] ** 2) / 3))
+    s_ref = m.s_ref
+    assert np.pi * r[-1] ** 2 == pytest.approx(s_ref, rel=1e-12)  # the base is the reference area
+    aero = m.tables["aero"]
+    assert np.allclose(aero["CN_alpha"], 2.0, rtol=1e-6)
+    assert np.allclose(aero["x_cp"], x[-1] - vol / s_ref, rtol=5e-6, atol=0)
+
 def _folder(tmp_path, outline_text):
     dst = tmp_path / "m"
     shutil.copytree(MISSION, dst)
