@@ -12,7 +12,7 @@ import re
 
 from .._io import RESULTS
 
-__all__ = ["results_dir", "REFERENCE_MISSION", "add_common", "add_keep_stale", "load_mission", "parse_delta", "int_at_least", "positive_int", "nonnegative_int", "load_schedule", "spec_name", "check_wind"]
+__all__ = ["results_dir", "REFERENCE_MISSION", "add_common", "add_keep_stale", "load_mission", "parse_delta", "int_at_least", "positive_int", "nonnegative_int", "float_at_least", "nonnegative_float", "load_schedule", "spec_name", "check_wind"]
 
 
 #: the bundled mission whose results sit directly in :data:`RESULTS` (any other mission's go
@@ -215,25 +215,39 @@ positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
 
 
-def nonnegative_float(text: str) -> float:
-    """An argparse ``type``: a finite number ``>= 0``, else the option's one-line error.
+def float_at_least(minimum: float, unit: str = ""):
+    """An argparse ``type``: a finite number ``>= minimum``, else the option's one-line error.
 
     Parameters
     ----------
-    text : str
-        The option's value.
+    minimum : float
+        The smallest value accepted.
+    unit : str, optional
+        What the number counts, for the message (``"seconds"``: "a number of seconds >= 0").
 
     Returns
     -------
-    float
+    callable
+        ``parse(text) -> float``, raising ``argparse.ArgumentTypeError``.
     """
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got '{text}'") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return v
+    what = f"a number of {unit} >= {minimum:g}" if unit else f"a number >= {minimum:g}"
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what}, got '{text}'") from None
+        if not (math.isfinite(v) and v >= minimum):
+            raise argparse.ArgumentTypeError(f"must be a finite number{f' of {unit}' if unit else ''} "
+                                             f">= {minimum:g}, got {text}")
+        return v
+
+    parse.__name__ = f"float>={minimum:g}"
+    return parse
+
+
+#: argparse type of a gain or a level >= 0 (``--load-gain``)
+nonnegative_float = float_at_least(0.0)
 
 
 def load_schedule(mission, name: str, flag: str = "--controller"):

@@ -6,26 +6,13 @@ SI units (dB, s, rad/s) and say so in their header line.
 """
 from __future__ import annotations
 
-import argparse
 import math
-
 
 from .._io import RESULTS
 from ..analysis import EVERY
-from ._common import add_keep_stale, load_mission, load_schedule, nonnegative_int, positive_int
+from ._common import add_keep_stale, float_at_least, load_mission, load_schedule, nonnegative_int, positive_int
 
 __all__ = ["register", "cmd_margins"]
-
-
-def _every(text: str) -> float:
-    """argparse type of ``--every``: a number of seconds >= 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds >= 0, got '{text}'") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number of seconds >= 0, got {text}")
-    return v
 
 
 def _fmt(x: float, scale: float = 1.0, width: int = 8, prec: int = 1) -> str:
@@ -264,7 +251,7 @@ def register(sub, common) -> None:
                     f"{RESULTS / 'margins'}; {RESULTS / '<mission>' / 'margins'} for a mission other than vv05-like)")
     sp.add_argument("--strict", action="store_true", help="exit with status 1 if a requirement fails (at the "
                     "design points or, with --every, between them)")
-    sp.add_argument("--every", type=_every, default=EVERY, metavar="DT",
+    sp.add_argument("--every", type=float_at_least(0.0, "seconds"), default=EVERY, metavar="DT",
                     help=f"also check the scheduled law every DT seconds between the design points "
                          f"(margins_every.csv; default {EVERY:g}, 0: off)")
     sp.add_argument("--dispersed", type=nonnegative_int, default=0, metavar="N",
