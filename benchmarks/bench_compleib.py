@@ -37,7 +37,7 @@ import pathlib
 import sys
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "compleib"))
@@ -209,7 +209,10 @@ def main(argv=None) -> None:
            f"{'success':>7s} | {'peer gamma':>11s} {'peer s':>7s} {'g/peer':>7s} {'t_peer/t':>8s}  status")
     print(hdr)
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        for row in ex.map(_job, jobs):
+        # each problem as it finishes (recorded and printed at once, not behind a slower one); the
+        # table below is put back in the library's order
+        for fut in as_completed([ex.submit(_job, j) for j in jobs]):
+            row = fut.result()
             cands = [v for v in (row["gamma"], row.get("peer_gamma", np.inf), published.get(row["problem"], np.inf),
                                  reference.get(row["problem"], np.inf)) if np.isfinite(v)]
             row["best_known"] = min(cands) if cands else np.inf

@@ -273,7 +273,6 @@ def test_source_digest_follows_code_not_documentation(tmp_path):
     assert source_digest([pkg], exclude=["pkg/m.py"]) == source_digest([tmp_path / "nothing"])
 
 
-
 def test_the_code_digest_leaves_out_the_missions_scripts(tmp_path):
     """A bundled mission's ``derive_tables.py`` writes that mission's data, which the mission digest
     holds: its code in the stages' code digest would re-run every stage of every mission. A module
@@ -290,6 +289,7 @@ def test_the_code_digest_leaves_out_the_missions_scripts(tmp_path):
     assert source_digest([pkg], exclude=_NOT_IN_DIGEST) == d0
     (pkg / "missions_util.py").write_text("X = 1\n")  # a sibling name, not under missions/
     assert source_digest([pkg], exclude=_NOT_IN_DIGEST) != d0
+
 
 def test_mission_digest_keeps_the_legacy_weights_apart(tmp_path):
     import vegasim

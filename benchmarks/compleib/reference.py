@@ -230,13 +230,15 @@ def main(argv=None) -> None:
     print(f"reference: {len(todo)} of {len(names)} problems to run ({len(names) - len(todo)} done in {a.out}), "
           f"{a.starts} starts, seed {a.seed}, polish {a.polish}, {a.jobs} job(s), one BLAS thread each; "
           f"started {time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load average {os.getloadavg()[0]:.2f}", flush=True)
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     import numpy as np
 
     jobs = [(n, str(a.out), a.starts, a.seed, a.polish, a.cpumax) for n in todo]
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        for row in ex.map(_job, jobs):
+        # each problem's line as it finishes (its file is written by the job), not behind a slower one
+        for fut in as_completed([ex.submit(_job, j) for j in jobs]):
+            row = fut.result()
             c = row["certificate"] or {}
             print(f"{row['problem']:10s} {row['nx']:3d}  best {row['value']:12.6g}  certified {c.get('certified')}  "
                   f"starts within 1 %: {row['within_1pct']:3d}/{row['starts']}  finite "
