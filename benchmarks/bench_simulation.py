@@ -4,8 +4,12 @@ Measures, in the same run:
 
 1. campaign throughput of :func:`vegasim.run_batch` on ``--workers`` processes (wall clock), and a
    whole campaign of ``--campaign`` runs (:func:`vegasim.sim.run_campaign`: records, parquet, digests
-   included) with its wall clock and its workers' CPU time (what 2 idle cores would need),
-2. the compiled kernel serially in this process (CPU time per flight = one core),
+   included) with its wall clock and its workers' CPU time (what 2 idle cores would need), with the
+   lane kernel, then the scalar kernel (``VEGASIM_SIMD=off``), then the lane kernel again (the
+   machine's drift shows between the two),
+2. serially in this process (CPU time per flight = one core): :func:`vegasim.sim.simulate_many`
+   (the lane kernel, flights in lockstep), :func:`vegasim.simulate` one by one, and the scalar
+   kernel (``backend="c"``), with the lane/scalar metric agreement,
 3. the peer: the same flights with ``backend="scipy"`` (``scipy.integrate.solve_ivp`` RK45,
    rtol 1e-6 by default, calling the same CasADi ``dynamics`` Function from Python, with the same
    controller/ZOH/delay/actuator logic), CPU time per flight, and the agreement of the metrics,
@@ -93,32 +97,59 @@ def main(argv=None) -> None:
     print(f"         worker CPU {1e3 * cpu_w:.1f} ms/flight -> {args.workers / cpu_w:.0f} flights/s on "
           f"{args.workers} dedicated cores (load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
 
-    # 1b. a whole campaign (resumable records, parquet, digests) into a scratch folder
+    # 1b. a whole campaign (resumable records, parquet, digests) into a scratch folder: the lane
+    # kernel (the default where the machine has one) and the scalar kernel ($VEGASIM_SIMD=off), in turn
     if args.campaign:
         import tempfile
 
         from vegasim.sim import run_campaign
 
-        with tempfile.TemporaryDirectory() as tmp:
-            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            c0, t = time.process_time(), time.perf_counter()
-            run_campaign(m, tmp + "/c", n=args.campaign, controller=sched, wind="kourou-strong-10.5km+moderate",
-                         workers=args.workers, progress=False)
-            wall_c = time.perf_counter() - t
-            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cpu_c = (ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime) + (time.process_time() - c0)
-        print(f"[campaign] {args.campaign} runs on {args.workers} workers: {wall_c:.2f} s wall "
-              f"({args.campaign / wall_c:.0f} flights/s); CPU {cpu_c:.2f} s in all -> {cpu_c / args.workers:.2f} s "
-              f"on {args.workers} idle cores ({args.campaign * args.workers / cpu_c:.0f} flights/s; goal 5 s)")
+        walls = {}
+        for label, simd in (("lanes", None), ("scalar", "off"), ("lanes", None)):
+            old = os.environ.get("VEGASIM_SIMD")
+            if simd is None:
+                os.environ.pop("VEGASIM_SIMD", None)
+            else:
+                os.environ["VEGASIM_SIMD"] = simd
+            try:
+                with tempfile.TemporaryDirectory() as tmp:
+                    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                    c0, t = time.process_time(), time.perf_counter()
+                    run_campaign(m, tmp + "/c", n=args.campaign, controller=sched,
+                                 wind="kourou-strong-10.5km+moderate", workers=args.workers, progress=False)
+                    wall_c = time.perf_counter() - t
+                    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                    cpu_c = (ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime) + (time.process_time() - c0)
+            finally:
+                if old is None:
+                    os.environ.pop("VEGASIM_SIMD", None)
+                else:
+                    os.environ["VEGASIM_SIMD"] = old
+            walls.setdefault(label, []).append(wall_c)
+            print(f"[campaign] {label:6s} {args.campaign} runs on {args.workers} workers: {wall_c:.2f} s wall "
+                  f"({args.campaign / wall_c:.0f} flights/s); CPU {cpu_c:.2f} s in all -> {cpu_c / args.workers:.2f} s "
+                  f"on {args.workers} idle cores ({args.campaign * args.workers / cpu_c:.0f} flights/s; goal 5 s)")
+        print(f"[campaign] scalar / lanes wall: {walls['scalar'][0] / min(walls['lanes']):.2f}x "
+              f"(lanes {', '.join(f'{w:.2f}' for w in walls['lanes'])} s, before and after the scalar run)")
 
-    # 2. serial, this process
+    # 2. serial, this process: the lane kernel (flights in lockstep) and the scalar kernel
     c0, t0 = time.process_time(), time.perf_counter()
     ser = [S.simulate(m, sched, **c) for c in cases[:args.serial]]
+    cpu_1 = (time.process_time() - c0) / args.serial
+    c0 = time.process_time()
+    many = S.simulate_many(m, sched, cases[:args.serial])
     cpu_k = (time.process_time() - c0) / args.serial
-    wall_k = (time.perf_counter() - t0) / args.serial
-    print(f"[kernel] serial: {1e3 * cpu_k:.1f} ms CPU/flight ({1 / cpu_k:.1f} flights/s per core), "
-          f"{1e3 * wall_k:.1f} ms wall")
+    c0 = time.process_time()
+    scal = [S.simulate(m, sched, backend="c", **c) for c in cases[:args.serial]]
+    cpu_s = (time.process_time() - c0) / args.serial
+    lanes = S.lane_kernel(2, 1 / m.value("controller", "rate"), S.N_SUB)
+    print(f"[kernel] serial: simulate_many {1e3 * cpu_k:.1f} ms CPU/flight ({1 / cpu_k:.1f} flights/s per core; "
+          f"lane kernel {lanes.isa + ', ' + str(lanes.lanes) + ' lanes' if lanes else 'none'}), simulate one by one "
+          f"{1e3 * cpu_1:.1f} ms, scalar kernel (backend c) {1e3 * cpu_s:.1f} ms: {cpu_s / cpu_k:.2f}x")
+    agree_s = max(rel_change(a.metrics, b.metrics) for a, b in zip(many, scal))
+    print(f"         lane against scalar kernel: max relative metric difference {agree_s:.1e}")
     assert all(a.metrics == b.metrics for a, b in zip(ser, res)), "batch and serial runs differ"
+    assert all(a.metrics == b.metrics for a, b in zip(ser, many)), "simulate and simulate_many differ"
 
     # 3. the solve_ivp peer
     c0, t0 = time.process_time(), time.perf_counter()

@@ -102,13 +102,15 @@ CAMPAIGN = ("campaign", "--wind", "moderate", "--workers", "2")
 @pytest.mark.skipif(not LINUX, reason="reads /proc")
 def test_two_writers_second_is_refused_in_one_line(tmp_path):
     out = tmp_path / "C"
-    first = vega(*CAMPAIGN, "--runs", "3000", "--seed", "0", "--out", str(out))
+    # a campaign far longer than the test (it is interrupted at the end): the lane kernel flies
+    # 3000 runs in about 10 s, less than a second writer's start under load
+    first = vega(*CAMPAIGN, "--runs", "100000", "--seed", "0", "--out", str(out))
     try:
         wait_for(lambda: len(records(out)) >= 1, first, what="a first record")
         meta = (out / "campaign.json").read_text()
         # another seed, and the same seed: both refused while the first writes, nothing touched
         for seed in ("1", "0"):
-            second = vega(*CAMPAIGN, "--runs", "3000", "--seed", seed, "--out", str(out))
+            second = vega(*CAMPAIGN, "--runs", "100000", "--seed", seed, "--out", str(out))
             _, err = second.communicate(timeout=WAIT)
             assert second.returncode == 2, err
             assert err.count("\n") == 1 and "Traceback" not in err, err
@@ -148,7 +150,7 @@ def test_the_lock_is_per_process_and_reentrant(tmp_path):
 @pytest.mark.skipif(not LINUX, reason="reads /proc")
 def test_kill_9_leaves_no_process_and_frees_the_folder(tmp_path):
     out = tmp_path / "K"
-    p = vega(*CAMPAIGN, "--runs", "3000", "--out", str(out))
+    p = vega(*CAMPAIGN, "--runs", "100000", "--out", str(out))  # far longer than the test (it is killed)
     wait_for(lambda: len(records(out)) >= 1, p, what="a first record")
     kids = children(p.pid)
     assert len(kids) == 2, kids  # the two forked workers
@@ -203,7 +205,7 @@ def test_sigint_is_one_line_exit_130_and_the_resume_matches_a_clean_run(tmp_path
     from vegasim.sim import dispersed_cases, run_batch
 
     out = tmp_path / "I"
-    args = (*CAMPAIGN, "--runs", "400", "--seed", "3", "--out", str(out))
+    args = (*CAMPAIGN, "--runs", "4000", "--seed", "3", "--out", str(out))  # longer than the test (interrupted)
     n_done = 0
     for round_ in range(2):  # interrupted, then resumed and interrupted again
         p = vega(*args)
@@ -213,7 +215,7 @@ def test_sigint_is_one_line_exit_130_and_the_resume_matches_a_clean_run(tmp_path
         _, err = p.communicate(timeout=WAIT)
         assert p.returncode == 130, err[-2000:]
         no_traceback(err)
-        m = re.fullmatch(rf"vega campaign: interrupted: (\d+) of 400 runs recorded in {re.escape(str(out))}"
+        m = re.fullmatch(rf"vega campaign: interrupted: (\d+) of 4000 runs recorded in {re.escape(str(out))}"
                          r"/runs.jsonl; run the same command again to resume", last_line(err))
         assert m, last_line(err)
         recs = records(out)
@@ -223,7 +225,7 @@ def test_sigint_is_one_line_exit_130_and_the_resume_matches_a_clean_run(tmp_path
     idx = [r["index"] for r in recs]
     assert len(set(idx)) == len(idx)  # the resume re-ran nothing already recorded
     # the records are those of a clean run: the same cases, flown here from scratch
-    cases = dispersed_cases(400, seed=3, wind="moderate")
+    cases = dispersed_cases(4000, seed=3, wind="moderate")
     some = sorted(idx)[:4] + sorted(idx)[-2:]
     clean = run_batch(mission, [cases[i] for i in some], workers=1, progress=False)
     got = {r["index"]: r for r in recs}

@@ -220,9 +220,10 @@ def test_scipy_peer_agrees(mission, sched):
 
 
 def test_compiled_kernel_equals_casadi_vm(mission, sched):
-    """The code-generated C kernel and the CasADi VM evaluate the same graph."""
+    """The code-generated C kernel and the CasADi VM evaluate the same graph (the lane kernel
+    against the scalar one: tests/test_lanes.py)."""
     kw = dict(wind="severe", seed=7, t0=45.0, t_end=47.0, delta={"tau": 1.0, "TVC": -1.0, "omega_q": 1.0})
-    a = S.simulate(mission, sched, **kw)
+    a = S.simulate(mission, sched, backend="c", **kw)
     b = S.simulate(mission, sched, backend="vm", **kw)
     assert a.options["backend"] == "c" and b.options["backend"] == "vm"
     cols = ["psi", "z", "z_dot", "beta", "beta_c", "q1", "q2", "Qalpha"]

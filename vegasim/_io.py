@@ -549,10 +549,52 @@ def source_digest(path) -> str:
         The hex digest (of the file's bytes if it does not parse).
     """
     text = pathlib.Path(path).read_bytes()
+    # parsing and unparsing costs about 30 ms a module (0.5 s for a campaign's flight code): the
+    # result is kept per content (the bytes' SHA-256 and the Python version, whose ast.unparse
+    # writes the code), in this process and in $VEGASIM_CACHE (or ~/.cache/vegasim)/source-digests
+    key = f"{hashlib.sha256(text).hexdigest()}-py{sys.version_info[0]}.{sys.version_info[1]}"
+    hit = _SOURCE_DIGESTS.get(key)
+    if hit is None:
+        hit = _source_digest_cached(key)
+    if hit is None:
+        try:
+            tree = _StripDocstrings().visit(ast.parse(text))
+            hit = hashlib.sha256(ast.unparse(tree).encode()).hexdigest()
+        except (SyntaxError, ValueError):
+            hit = hashlib.sha256(text).hexdigest()
+        _source_digest_store(key, hit)
+    _SOURCE_DIGESTS[key] = hit
+    return hit
+
+
+_SOURCE_DIGESTS: dict[str, str] = {}
+
+
+def _source_digest_dir() -> pathlib.Path:
+    env = os.environ.get("VEGASIM_CACHE")
+    return (pathlib.Path(env) if env else pathlib.Path.home() / ".cache" / "vegasim") / "source-digests"
+
+
+def _source_digest_cached(key: str) -> str | None:
+    """A stored digest (64 hex digits) or None; anything else in the file is ignored."""
     try:
-        tree = _StripDocstrings().visit(ast.parse(text))
-    except (SyntaxError, ValueError):
-        return hashlib.sha256(text).hexdigest()
-    return hashlib.sha256(ast.unparse(tree).encode()).hexdigest()
+        v = (_source_digest_dir() / key).read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    return v if len(v) == 64 and all(c in "0123456789abcdef" for c in v) else None
+
+
+def _source_digest_store(key: str, digest: str) -> None:
+    """Store atomically (a temporary file renamed); an unusable cache folder is skipped."""
+    d = _source_digest_dir()
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(digest)
+        os.replace(tmp, d / key)
+    except OSError:
+        with contextlib.suppress(OSError, UnboundLocalError):
+            os.unlink(tmp)
 
 

@@ -7,9 +7,10 @@ from ._records import (load_runs, CaseRecord, read_records, scan_records, record
                        DONE_STATUSES, STATUSES, METRIC_COLUMNS)
 from ._campaign import (dispersed_cases, iter_dispersed_cases, run_campaign, summarise, compare, INDICATORS,
                         DISTRIBUTIONS, load_meta, campaign_differences, CAMPAIGN_FORMAT, Campaign)
-from ._flight import DIVERGENCE_LIMITS, FlightResult, NOISE_STD, integration_check, portable_wind, simulate
+from ._flight import DIVERGENCE_LIMITS, FlightResult, NOISE_STD, integration_check, portable_wind, simulate, simulate_many
 from ._flights import FlightSet, nominal_flights, gust_wavelength_sweep
 from ._kernel import CHUNK, N_BUFFER, N_SUB, controller_coefficients, flight_kernel
+from ._lanes import lane_kernel, vector_isa
 from ._validation import (flight_set_objective, PAPER_FIG20, COMPLIANCE, CampaignHistories, campaign_histories, compliance_table, fig20_table,
                           load_validation, paper_comparison, run_validation, validation_profiles, worst_case_flights)
 from ._provenance import (mission_digest, mission_files, schedule_digest, wind_digest, code_digest, portable_path, file_digest,
@@ -20,9 +21,10 @@ __all__ = ["load_runs", "run_batch", "CaseStream", "CaseRecord", "read_records",
            "dispersed_cases", "iter_dispersed_cases", "run_campaign", "summarise", "compare", "INDICATORS",
            "DISTRIBUTIONS", "load_meta", "campaign_differences", "CAMPAIGN_FORMAT", "Campaign", "DIVERGENCE_LIMITS",
            "FlightResult",
-           "NOISE_STD", "integration_check", "portable_wind", "simulate", "FlightSet", "nominal_flights",
+           "NOISE_STD", "integration_check", "portable_wind", "simulate", "simulate_many", "FlightSet", "nominal_flights",
            "gust_wavelength_sweep",
-           "CHUNK", "N_BUFFER", "N_SUB", "controller_coefficients", "flight_kernel", "mission_digest",
+           "CHUNK", "N_BUFFER", "N_SUB", "controller_coefficients", "flight_kernel", "lane_kernel", "vector_isa",
+           "mission_digest",
            "mission_files", "schedule_digest", "wind_digest", "code_digest", "portable_path", "file_digest",
            "SHORT", "PAPER_FIG20", "COMPLIANCE", "CampaignHistories", "campaign_histories", "compliance_table",
            "fig20_table", "load_validation", "paper_comparison", "run_validation", "validation_profiles",

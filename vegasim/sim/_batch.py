@@ -34,9 +34,10 @@ import numpy as np
 from ..controller import resolve_controller
 from ..mission import Mission, load_mission
 from ..plant import check_delta
-from ._flight import FlightResult, portable_wind, simulate
+from ._flight import FlightResult, portable_wind, simulate, simulate_many
 from ._cache import KernelCacheError
 from ._kernel import N_SUB, flight_kernel
+from ._lanes import lane_kernel
 from ._provenance import SHORT, code_digest, mission_digest, portable_path, schedule_digest, wind_digest
 from ._records import (DONE_STATUSES, METRIC_COLUMNS, STATUSES, CaseRecord, RecordScan, RecordsError,  # noqa: F401
                        _json_default, _jsonl_path, load_runs, read_records, records_frame, scan_records, write_parquet)
@@ -105,19 +106,45 @@ def _case_key(case: Mapping, wind: str, controller: str, mission: str, code: str
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def _keep_freed_memory() -> None:
+    """Ask glibc's malloc to keep freed memory in the process (once per process).
+
+    A flight allocates and frees a few MB of arrays (its inputs, states and outputs). Above
+    glibc's mmap threshold each one is a fresh mapping whose pages fault in on first touch, and the
+    VMs the campaigns run on make page faults dear: measured on the 2-core machine, the lane
+    group's input arrays took 1.3-1.6 ms per flight before this and 0.25 ms after
+    (docs/benchmarks.md). Raising ``M_MMAP_THRESHOLD`` (to its 32 MB maximum) and
+    ``M_TRIM_THRESHOLD`` keeps them in the heap for the next flight; the cost is that the process
+    keeps its peak heap (tens of MB). No-op off glibc.
+    """
+    if _WORKER_CACHE.get("malloc") is not None:
+        return
+    _WORKER_CACHE["malloc"] = False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+        _WORKER_CACHE["malloc"] = bool(libc.mallopt(m_mmap_threshold, 32 * 1024 * 1024)
+                                       and libc.mallopt(m_trim_threshold, 256 * 1024 * 1024))
+    except (OSError, AttributeError):  # not glibc
+        pass
+
+
 def _worker_run(mission_path: str, controller, cases: list[tuple[int, dict]], keep_history: bool):
     """Run a chunk of cases in a worker; never raises."""
+    _keep_freed_memory()
     m = _WORKER_CACHE.get(("m", mission_path))
     if m is None:
         m = _WORKER_CACHE[("m", mission_path)] = load_mission(mission_path)
     out = []
-    for i, case in cases:
-        try:
-            r = simulate(m, controller, _history=keep_history, **case)
-            out.append((i, r, None))
-        except Exception as exc:  # recorded, never stops the batch
-            msg = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
+    # the chunk's flights in lockstep on the lane kernel where there is one (the same bits as one by one)
+    for (i, _case), r in zip(cases, simulate_many(m, controller, [c for _, c in cases], _history=keep_history)):
+        if isinstance(r, BaseException):  # recorded, never stops the batch
+            msg = f"{type(r).__name__}: {r}".splitlines()[0] if str(r) else type(r).__name__
             out.append((i, None, msg))
+        else:
+            out.append((i, r, None))
     return out
 
 
@@ -138,11 +165,12 @@ def _record(i: int, key: str, r: FlightResult | None, err: str | None, case: dic
 
 
 def _prebuild(m: Mission, combo) -> None:
-    """Build (or load) the flight kernel of ``(modes, dt)`` here, so that forked workers inherit it."""
+    """Build (or load) the flight kernels of ``(modes, dt)`` here, so that forked workers inherit them."""
     try:
         T = 1.0 / m.value("controller", "rate")
         n_sub = N_SUB if combo[1] is None else max(1, int(math.ceil(T / combo[1] - 1e-9)))
-        flight_kernel(int(combo[0]), T, n_sub, "auto")
+        if lane_kernel(int(combo[0]), T, n_sub) is None:  # the scalar kernel only where no lane kernel
+            flight_kernel(int(combo[0]), T, n_sub, "auto")
     except (KernelCacheError, KeyboardInterrupt):  # a bad cache folder is the user's to fix: say it once
         raise
     except Exception:  # reported per case by the workers
@@ -151,7 +179,8 @@ def _prebuild(m: Mission, combo) -> None:
 
 def run_batch(mission: Mission | str, cases, controller="baseline", workers: int = 2,
               progress: bool = True, out=None, client=None, keep_history: bool = False,
-              chunk: int | None = None, _check_only: bool = False, _collect: bool = True) -> list | None:
+              chunk: int | None = None, _check_only: bool = False, _collect: bool = True,
+              _table: list | None = None) -> list | None:
     """Run one flight per case, in parallel; results in the order of ``cases``.
 
     Parameters
@@ -188,6 +217,9 @@ def run_batch(mission: Mission | str, cases, controller="baseline", workers: int
     _collect : bool
         Internal: keep and return one item per case (False: return None, hold only the runs
         in flight, what a long campaign needs).
+    _table : list, optional
+        Internal (:func:`vegasim.sim.run_campaign`): receives the :func:`records_frame` of the
+        records written to ``runs.parquet`` at the end (read once, not again by the caller).
 
     Returns
     -------
@@ -224,17 +256,17 @@ def run_batch(mission: Mission | str, cases, controller="baseline", workers: int
         raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
     if out is None:
         return _run_batch(mission, cases, controller, workers, progress, None, client, keep_history, chunk,
-                          _check_only, _collect)
+                          _check_only, _collect, _table)
     from .._io import folder_lock
 
     jpath = _jsonl_path(out)
     with folder_lock(jpath.parent, "campaign folder", flag="out"):
         return _run_batch(mission, cases, controller, workers, progress, jpath, client, keep_history, chunk,
-                          _check_only, _collect)
+                          _check_only, _collect, _table)
 
 
 def _run_batch(mission, cases, controller, workers, progress, jpath, client, keep_history, chunk, check_only,
-               collect):
+               collect, table=None):
     """:func:`run_batch` once its arguments are checked (and its folder locked)."""
     m = load_mission(mission) if isinstance(mission, (str, os.PathLike)) else mission
     mpath = str(m.path)
@@ -400,7 +432,10 @@ def _run_batch(mission, cases, controller, workers, progress, jpath, client, kee
             except Exception:  # best effort only (a full disk): the JSONL records are the reference
                 pass
     if jpath is not None:
-        write_parquet(jpath.with_suffix(".parquet"), read_records(jpath))
+        frame = records_frame(read_records(jpath))
+        write_parquet(jpath.with_suffix(".parquet"), frame=frame)
+        if table is not None:
+            table.append(frame)
     return results
 
 

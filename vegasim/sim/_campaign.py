@@ -311,9 +311,10 @@ def run_campaign(mission: Mission, out, n: int = 500, controller="baseline", win
                   _check_only=True, _collect=False)
         if old is None:
             write_json(mfile, meta)
+        table: list = []
         run_batch(mission, cases, controller=sched, workers=workers, progress=progress, out=out, client=client,
-                  _collect=False)
-        return Campaign(out, records_frame(read_records(out)), meta)
+                  _collect=False, _table=table)
+        return Campaign(out, table[0] if table else records_frame(read_records(out)), meta)
 
 
 def summarise(df: pd.DataFrame) -> pd.DataFrame:

@@ -52,8 +52,10 @@ from ..mission import FLAGS, Mission, load_mission
 from ..plant import (T_START, actuator_parameters, build_model, check_delta, delay_value, dispersed_mach, schedule,
                      state_names)
 from ._kernel import CHUNK, N_BUFFER, N_SUB, controller_coefficients, flight_kernel
+from ._lanes import lane_kernel
 
-__all__ = ["DIVERGENCE_LIMITS", "FlightResult", "NOISE_STD", "integration_check", "portable_wind", "simulate"]
+__all__ = ["DIVERGENCE_LIMITS", "FlightResult", "NOISE_STD", "integration_check", "portable_wind", "simulate",
+           "simulate_many"]
 
 
 #: 1-sigma sensor noise on psi_ins [rad], psi_dot_ins [rad/s], z_ins [m], z_dot_ins [m/s] (eq. 25 W_n)
@@ -210,23 +212,60 @@ def _grid(m: Mission, modes: int, T: float, t0: float, t_end: float, freeze_t: f
     sig = np.stack([interp(sch.sigma[:, j, f][:, None])[:, 0] for j, f in nz], axis=1) if nz else np.zeros((n + 1, 0))
     iv, ia = sch.names.index("V"), sch.names.index("acc")
     mach, h, V, acc0, v_ng = interp(np.stack([sch.mach, sch.h, sch.p0[:, iv], sch.p0[:, ia], sch.v_ng], axis=1)).T
-    out = {"t": t, "n": n, "p0": p0, "sig": sig, "sig_param": [j for j, _ in nz], "sig_flag": [f for _, f in nz], "mach": mach, "h": h, "V": V, "acc": acc0,
-           "v_ng": v_ng, "iv": iv, "ia": ia, "nx": build_model(modes).nx}
+    # p += sig[:, k] * delta[flag_k] for every nonzero column k, in rounds: round r holds the r-th
+    # column of each parameter (distinct parameters: one fancy-indexed update per round; per
+    # parameter the flags still add in column order)
+    occurrence = [sum(1 for q in nz[:k] if q[0] == j) for k, (j, _f) in enumerate(nz)]
+    rounds = [[k for k in range(len(nz)) if occurrence[k] == r] for r in range(max(occurrence, default=-1) + 1)]
+    out = {"t": t, "n": n, "p0": p0, "sig": sig, "sig_param": np.array([j for j, _ in nz], dtype=int),
+           "sig_flag": np.array([f for _, f in nz], dtype=int),
+           "sig_rounds": [(np.array(r), np.array([nz[k][0] for k in r])) for r in rounds],
+           "mach": mach, "h": h, "V": V, "acc": acc0, "v_ng": v_ng, "iv": iv, "ia": ia, "nx": build_model(modes).nx,
+           "key": key}
     m._cache[key] = out
     return out
 
 
-def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int, T: float,
-           t0: float, t_end: float, freeze_t: float | None, noise: float, x0) -> _Setup:
+def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """``np.interp(x, xp, fp[:, j])`` for every column ``j`` at once (the same formula: the
+    segment's slope times ``x - xp[i]`` plus ``fp[i]``, held at the end values outside ``xp``)."""
+    if len(xp) == 1:
+        return np.repeat(fp[:1], len(x), axis=0)
+    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, len(xp) - 2)
+    slope = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])[:, None]
+    rows = slope[i] * (x - xp[i])[:, None] + fp[i]
+    rows[x <= xp[0]] = fp[0]
+    rows[x >= xp[-1]] = fp[-1]
+    return rows
+
+
+def _wind_sampler(m: Mission, wind, g: dict):
+    """The wind spec along the nominal altitude of the grid ``g`` (:meth:`Wind.sampler`), cached on
+    the mission for a spec given by name or number (a campaign's flights share it); a spec naming a
+    file or an object is sampled afresh (the file may change)."""
     from ..environment.wind import make_wind
 
+    cacheable = wind is None or isinstance(wind, (int, float)) or (
+        isinstance(wind, str) and not wind.strip().lower().startswith("csv:") and ".csv" not in wind.lower())
+    if not cacheable:
+        return make_wind(wind).sampler(g["t"], g["h"])
+    key = ("wind_sampler", g["key"], wind)
+    smp = m._cache.get(key)
+    if smp is None:
+        smp = m._cache[key] = make_wind(wind).sampler(g["t"], g["h"])
+    return smp
+
+
+def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int, T: float,
+           t0: float, t_end: float, freeze_t: float | None, noise: float, x0) -> _Setup:
     g = _grid(m, modes, T, t0, t_end, freeze_t)
     n, t, h = g["n"], g["t"], g["h"]
     dvec = np.array([delta.get(f, 0.0) for f in FLAGS])
     p = g["p0"].copy()
-    for k, (j, f) in enumerate(zip(g["sig_param"], g["sig_flag"])):  # axpy per column: no BLAS call, whose
-        if dvec[f]:  # threads only compete for the cores in a campaign's workers
-            p[:, j] += g["sig"][:, k] * dvec[f]
+    if np.any(dvec):  # elementwise (no BLAS call, whose threads only compete for a campaign's cores)
+        contrib = g["sig"] * dvec[g["sig_flag"]]
+        for ks, js in g["sig_rounds"]:
+            p[:, js] += contrib[:, ks]
     iv, ia = g["iv"], g["ia"]
     mach = dispersed_mach(g["mach"], p[:, iv], g["V"])
     V = p[:, iv]
@@ -235,10 +274,9 @@ def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int,
         dacc = p[:, ia] - g["acc"]
         v_ng = v_ng + np.concatenate([[0.0], np.cumsum(0.5 * (dacc[1:] + dacc[:-1]) * T)])
     ss, ww = np.random.SeedSequence(seed).spawn(2)
-    vw = make_wind(wind).sample(t, h, V, np.random.default_rng(ww))
+    vw = _wind_sampler(m, wind, g).sample(V, np.random.default_rng(ww))
     nz = noise * NOISE_STD * np.random.default_rng(ss).standard_normal((n, 4))
-    tab = sched.table()
-    rows = np.stack([np.interp(v_ng[:n], sched.v_ng, tab[:, j]) for j in range(tab.shape[1])], axis=1)
+    rows = _interp_rows(v_ng[:n], np.asarray(sched.v_ng, dtype=float), sched.table())
     coef = controller_coefficients(rows, T)
     tau = delay_value(m, delta)
     nd = int(math.floor(tau / T + 1e-12))
@@ -509,9 +547,12 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
         Final time [s], default burnout (``mission.burn_time``).
     t0 : float
         Start time [s] (default 1 s: the model is singular at V = 0).
-    backend : {"auto", "c", "vm", "scipy"}
-        ``"auto"``/``"c"`` (code-generated C), ``"vm"`` (CasADi VM) or ``"scipy"``
-        (the solve_ivp peer, RK45 with ``rtol``/``atol``; slow, for checks).
+    backend : {"auto", "simd", "c", "vm", "scipy"}
+        ``"auto"``: the lane kernel (``"simd"``, :mod:`vegasim.sim._lanes`: the code-generated C
+        step on SIMD lanes, several flights per call in :func:`simulate_many` and campaigns) where
+        the machine has one, else ``"c"`` (the code-generated C of one flight), else ``"vm"``
+        (the CasADi VM); ``"scipy"`` is the solve_ivp peer (RK45 with ``rtol``/``atol``; slow, for
+        checks). ``"simd"`` and ``"c"`` differ at round-off (vector math against libm).
     noise : float
         Multiplies the sensor noise levels (0 = no noise).
     freeze_t : float, optional
@@ -552,6 +593,50 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
     Sec. 4.2.4 (nonlinear validation).
     """
     m = load_mission(mission) if isinstance(mission, (str, os.PathLike)) else mission
+    if backend not in _BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(_BACKENDS)}, not {backend!r}")
+    pr = _prepare(m, controller, wind, delta, seed, modes, dt, t_end, t0, noise, freeze_t, x0, limits)
+    if backend == "scipy":
+        Xs, Os, used = _run_scipy(pr.su, modes, pr.T, rtol, atol, pr.lim)
+    else:
+        lanes = lane_kernel(modes, pr.T, pr.n_sub) if backend in ("auto", "simd") else None
+        if lanes is not None:
+            (Xs, Os), = _run_lanes(lanes, [pr.su], [pr.lim])
+            used = "simd"
+        elif backend == "simd":
+            raise RuntimeError("backend 'simd': no lane kernel on this machine (needs x86-64 Linux, glibc >= 2.35 "
+                               "with libmvec, AVX2 or SSE4.2 and a C compiler; $VEGASIM_SIMD not 'off')")
+        else:
+            Xs, Os, used = _run_kernel(pr.su, modes, pr.T, pr.n_sub, backend, pr.lim)
+    return _finish(m, pr, Xs, Os, used, _history)
+
+
+#: the backends of :func:`simulate`
+_BACKENDS = ("auto", "simd", "c", "vm", "scipy")
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """One flight's checked inputs and set-up (:func:`_prepare`), before its integration."""
+
+    su: _Setup
+    d: dict
+    cname: str
+    T: float
+    n_sub: int
+    modes: int
+    t0: float
+    t_end: float
+    lim: dict
+    wind: Any
+    seed: Any
+    noise: float
+    freeze_t: float | None
+    x0: Any
+
+
+def _prepare(m: Mission, controller, wind, delta, seed, modes: int, dt, t_end, t0, noise, freeze_t, x0,
+             limits) -> _Prepared:
     d = check_delta(delta)
     sched, cname = resolve_controller(m, controller)
     T = 1.0 / m.value("controller", "rate")
@@ -559,10 +644,58 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
     t_end = m.burn_time if t_end is None else float(t_end)
     lim = dict(DIVERGENCE_LIMITS, **(limits or {}))
     su = _setup(m, sched, wind, d, seed, modes, T, float(t0), t_end, freeze_t, float(noise), x0)
-    if backend == "scipy":
-        Xs, Os, used = _run_scipy(su, modes, T, rtol, atol, lim)
-    else:
-        Xs, Os, used = _run_kernel(su, modes, T, n_sub, backend, lim)
+    return _Prepared(su, d, cname, T, n_sub, int(modes), float(t0), t_end, lim, wind, seed, float(noise), freeze_t, x0)
+
+
+def _run_lanes(kern, sus: list, limits: list) -> list:
+    """Flights in lockstep on the lane kernel, ``kern.lanes`` at a time; ``[(Xs, Os)]`` as
+    :func:`_run_kernel` gives them, one per flight, in order."""
+    out = []
+    for g in range(0, len(sus), kern.lanes):
+        out += _run_lane_group(kern, sus[g:g + kern.lanes], limits[g:g + kern.lanes])
+    return out
+
+
+def _run_lane_group(kern, grp: list, limits: list) -> list:
+    L, nreal = kern.lanes, len(grp)
+    ns = [len(su.t) - 1 for su in grp]
+    nchunk = -(-max(ns) // CHUNK)
+    npad = nchunk * CHUNK
+    f64 = np.ascontiguousarray
+    P = [f64(su.p, dtype=float) for su in grp]
+    VW = [f64(su.v_w, dtype=float) for su in grp]
+    NZ = [f64(su.noise, dtype=float) for su in grp]
+    CF = [f64(su.coef, dtype=float) for su in grp]
+    C = np.stack([su.const for su in grp], axis=1)
+    Xs = [np.zeros((npad + 1, kern.nX)) for _ in grp]  # row k = state at t_k
+    O = [np.full((npad, kern.nout), np.nan) for _ in grp]
+    for x, su in zip(Xs, grp):
+        x[0, :len(su.x0)] = su.x0
+    # a group that is not full: its first flight again in the free lanes (the same arrays, read and
+    # written with the same values, so the flight's bits do not depend on the lane count)
+    pad = L - nreal
+    lanes = [a + [a[0]] * pad for a in (Xs, P, VW, NZ, CF, O)]
+    C = np.ascontiguousarray(np.concatenate([C, np.repeat(C[:, :1], pad, axis=1)], axis=1))
+    run = kern.bind(*lanes[:5], C, lanes[5])
+    done, active = [0] * nreal, [True] * nreal
+    for i in range(nchunk):
+        run(i * CHUNK, CHUNK)
+        for j in range(nreal):  # the scalar kernel's check after each chunk, lane by lane
+            if not active[j]:
+                continue
+            done[j] = min((i + 1) * CHUNK, ns[j])
+            xe, lim = Xs[j][done[j]], limits[j]
+            if (done[j] == ns[j] or not (np.all(np.isfinite(xe)) and abs(xe[2]) < lim["psi"]
+                                         and abs(xe[0]) < lim["z"])):
+                active[j] = False
+        if not any(active):
+            break
+    return [(Xs[j][:done[j]], O[j][:done[j]]) for j in range(nreal)]
+
+
+def _finish(m: Mission, pr: _Prepared, Xs: np.ndarray, Os: np.ndarray, used: str, _history: bool) -> FlightResult:
+    """The result of a flight from its integrated states and outputs."""
+    su, modes, lim, T, n_sub = pr.su, pr.modes, pr.lim, pr.T, pr.n_sub
     nx = 4 + 2 * modes
     nrow = len(Xs)
     hist = {"t": su.t[:nrow], "mach": su.mach[:nrow], "h": su.h[:nrow], "V": su.V[:nrow],
@@ -580,7 +713,7 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
     # a sub-step outside the RK4 stability region of a stiff part invalidates the flight even when
     # the actuator limits keep the states bounded: "numerical", diverged or not
     if used != "scipy":
-        note = integration_check(m, d, modes, T / n_sub, su.p, schedule(m, modes).names)
+        note = integration_check(m, pr.d, modes, T / n_sub, su.p, schedule(m, modes).names)
     if j is not None or nrow < len(su.t) - 1:
         status = "diverged"
         j = nrow - 1 if j is None else j
@@ -594,9 +727,73 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
     n_m = keep if status == "ok" else max(keep - 1, 1)  # metrics without the first bad sample
     metrics = _metrics({k: v[:n_m] for k, v in hist.items()}, m, status != "ok")
     df = pd.DataFrame({k: v[:keep] for k, v in hist.items()}) if _history else None
-    opts = {"modes": modes, "dt": T / n_sub, "n_sub": n_sub, "t0": float(t0), "t_end": t_end, "backend": used,
-            "noise": float(noise), "freeze_t": freeze_t, "tau": su.tau, "mission": m.name,
-            "x0": None if x0 is None else [float(v) for v in np.ravel(x0)], "limits": lim}
-    return FlightResult(history=df, metrics=metrics, status=status, t_end=t_fin, delta=d,
-                        wind=portable_wind(wind), seed=seed, controller=cname, options=opts, note=note)
+    opts = {"modes": modes, "dt": T / n_sub, "n_sub": n_sub, "t0": pr.t0, "t_end": pr.t_end, "backend": used,
+            "noise": pr.noise, "freeze_t": pr.freeze_t, "tau": su.tau, "mission": m.name,
+            "x0": None if pr.x0 is None else [float(v) for v in np.ravel(pr.x0)], "limits": lim}
+    return FlightResult(history=df, metrics=metrics, status=status, t_end=t_fin, delta=pr.d,
+                        wind=portable_wind(pr.wind), seed=pr.seed, controller=pr.cname, options=opts, note=note)
 
+
+def simulate_many(mission: Mission, controller, cases, _history: bool = False) -> list:
+    """Several flights of one controller, the lane kernel's flights in lockstep.
+
+    The same flights as ``[simulate(mission, controller, **case) for case in cases]``, bit for bit
+    (a flight's lane does not change its result, :mod:`vegasim.sim._lanes`), with the flights that
+    can share the lane kernel (backend ``"auto"`` or ``"simd"``, the same bending modes and
+    sub-step) integrated ``lanes`` at a time; an error in one case is its entry, not the batch's.
+
+    Parameters
+    ----------
+    mission : Mission
+        The mission.
+    controller : str or GainSchedule
+        As :func:`simulate`.
+    cases : sequence of mapping
+        Keyword arguments of :func:`simulate` per flight (``delta``, ``wind``, ``seed``, ...).
+    _history : bool
+        Keep the history tables.
+
+    Returns
+    -------
+    list
+        Per case a :class:`FlightResult`, or the exception its inputs raised.
+    """
+    out: list = [None] * len(cases)
+    groups: dict = {}
+    for i, case in enumerate(cases):
+        case = dict(case)
+        backend = case.pop("backend", "auto")
+        try:
+            if backend not in ("auto", "simd"):
+                out[i] = simulate(mission, controller, backend=backend, _history=_history, **case)
+                continue
+            case.pop("rtol", None)  # the scipy peer's tolerances: unused by the compiled kernels
+            case.pop("atol", None)
+            kw = dict(wind=None, delta=None, seed=0, modes=2, dt=None, t_end=None, t0=T_START, noise=1.0,
+                      freeze_t=None, x0=None, limits=None)
+            unknown = set(case) - set(kw)
+            if unknown:
+                raise TypeError(f"simulate() got unexpected keyword arguments: {', '.join(sorted(unknown))}")
+            kw.update(case)
+            pr = _prepare(mission, controller, **kw)
+            kern = lane_kernel(pr.modes, pr.T, pr.n_sub)
+            if kern is None:  # no lane kernel here: one by one (simulate says why for "simd")
+                out[i] = simulate(mission, controller, backend=backend, _history=_history, **case)
+                continue
+            groups.setdefault((pr.modes, pr.T, pr.n_sub), []).append((i, pr, kern))
+        except Exception as exc:  # noqa: BLE001 - recorded per case
+            out[i] = exc
+    for members in groups.values():
+        kern = members[0][2]
+        try:
+            runs = _run_lanes(kern, [pr.su for _, pr, _ in members], [pr.lim for _, pr, _ in members])
+        except Exception as exc:  # noqa: BLE001
+            for i, _, _ in members:
+                out[i] = exc
+            continue
+        for (i, pr, _), (Xs, Os) in zip(members, runs):
+            try:
+                out[i] = _finish(mission, pr, Xs, Os, "simd", _history)
+            except Exception as exc:  # noqa: BLE001
+                out[i] = exc
+    return out

@@ -120,33 +120,41 @@ def controller_coefficients(tab: np.ndarray, dt: float) -> np.ndarray:
         ``(n, 17)``: ``Kp Kd Kz Kzd | H1 b0 b1 a1 | H3 b0 b1 b2 a1 a2 | H4 b0 b1 b2 a1 a2``
         (discrete coefficients normalised by ``a0``).
     """
-    g = {c: tab[:, i] for i, c in enumerate(GAIN_COLUMNS + FILTER_COLUMNS)}
-    n = tab.shape[0]
-    one, zero = np.ones(n), np.zeros(n)
+    cols = np.ascontiguousarray(np.asarray(tab, dtype=float).T)  # one contiguous row per column
+    g = dict(zip(GAIN_COLUMNS + FILTER_COLUMNS, cols))
+    n = cols.shape[1]
+    out = np.empty((n, _N_COEF))
+    out[:, :4] = cols[:4].T  # the gains
     # H1 (s/wz + 1)/(s/wp + 1), no prewarp; identity when wz == wp
     c = 2.0 / dt
     ident = g["h1_wz"] == g["h1_wp"]
-    wz, wp = np.where(ident, 1.0, g["h1_wz"]), np.where(ident, 1.0, g["h1_wp"])
+    wz, wp = g["h1_wz"], g["h1_wp"]
+    if ident.any():
+        wz, wp = np.where(ident, 1.0, wz), np.where(ident, 1.0, wp)
     b0, b1 = (c / wz + 1), (1 - c / wz)
     a0, a1 = (c / wp + 1), (1 - c / wp)
-    h1 = np.stack([np.where(ident, 1.0, b0 / a0), np.where(ident, 0.0, b1 / a0), np.where(ident, 0.0, a1 / a0)])
+    out[:, 4], out[:, 5], out[:, 6] = b0 / a0, b1 / a0, a1 / a0
+    if ident.any():
+        out[ident, 4], out[ident, 5], out[ident, 6] = 1.0, 0.0, 0.0
 
-    def prewarped(w):
-        wsafe = np.where(w > 0, w, 1.0)
-        return np.where(w > 0, wsafe / np.tan(wsafe * dt / 2), 2.0 / dt)
+    def prewarped(w, on):
+        if on.all():
+            return w / np.tan(w * dt / 2)
+        wsafe = np.where(on, w, 1.0)
+        return np.where(on, wsafe / np.tan(wsafe * dt / 2), 2.0 / dt)
 
+    def biquad(col, n2, n1, n0, d2, d1, d0, w, on):  # Tustin of the biquad into out[:, col:col+5]
+        B, A = _tustin_biquad(n2, n1, n0, d2, d1, d0, prewarped(w, on))
+        out[:, col:col + 3], out[:, col + 3:col + 5] = B.T, A.T
+        if not on.all():  # filter off: B = (1, 0, 0), A = (0, 0)
+            out[~on, col:col + 5] = (1.0, 0.0, 0.0, 0.0, 0.0)
+
+    one, zero = np.ones(n), np.zeros(n)
     w3 = g["notch_w"]
-    B3, A3 = _tustin_biquad(one, 2 * g["notch_zn"] * w3, w3**2, one, 2 * g["notch_zd"] * w3, w3**2, prewarped(w3))
-    on3 = w3 > 0
-    B3 = np.where(on3, B3, np.array([[1.0], [0.0], [0.0]]))
-    A3 = np.where(on3, A3, 0.0)
+    biquad(7, one, 2 * g["notch_zn"] * w3, w3**2, one, 2 * g["notch_zd"] * w3, w3**2, w3, w3 > 0)
     w4 = g["lp_w"]
-    B4, A4 = _tustin_biquad(zero, zero, w4**2, one, 2 * g["lp_zeta"] * w4, w4**2, prewarped(w4))
-    on4 = w4 > 0
-    B4 = np.where(on4, B4, np.array([[1.0], [0.0], [0.0]]))
-    A4 = np.where(on4, A4, 0.0)
-    gains = np.stack([g[k] for k in GAIN_COLUMNS])
-    return np.vstack([gains, h1, B3, A3, B4, A4]).T
+    biquad(12, zero, zero, w4**2, one, 2 * g["lp_zeta"] * w4, w4**2, w4, w4 > 0)
+    return out
 
 
 def _build_step(modes: int, T: float, n_sub: int) -> ca.Function:

@@ -52,7 +52,7 @@ _FLIGHT_MODULES = ("mission/_load", "environment/_atmosphere", "environment/wind
                    "environment/wind/_turbulence", "environment/wind/_design", "environment/wind/_spec",
                    "plant/_trajectory", "plant/_model", "plant/_operating_point", "plant/_uncertainty",
                    "plant/_actuation", "controller/_law", "controller/_baseline", "controller/_resolve",
-                   "sim/_kernel", "sim/_flight")
+                   "sim/_kernel", "sim/_lanes", "sim/_flight")
 
 
 def file_digest(path) -> str:

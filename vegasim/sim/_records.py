@@ -320,15 +320,18 @@ def records_frame(records: Sequence[Mapping]) -> pd.DataFrame:
     return df
 
 
-def write_parquet(path, records: Sequence[Mapping]) -> pathlib.Path:
+def write_parquet(path, records: Sequence[Mapping] | None = None, *, frame: pd.DataFrame | None = None) -> pathlib.Path:
     """Write :func:`records_frame` of ``records`` as a parquet table (pyarrow), atomically.
 
     Parameters
     ----------
     path : path-like
         The ``.parquet`` file.
-    records : sequence of mapping
+    records : sequence of mapping, optional
         Records as :func:`read_records` gives them (object columns are written as JSON text).
+    frame : pandas.DataFrame, optional
+        Their :func:`records_frame` when the caller has it already (instead of ``records``; not
+        modified).
 
     Returns
     -------
@@ -337,7 +340,9 @@ def write_parquet(path, records: Sequence[Mapping]) -> pathlib.Path:
     """
     from .._io import atomic_path
 
-    df = records_frame(records)
+    if (records is None) == (frame is None):
+        raise TypeError("write_parquet: give records or frame (one of them)")
+    df = records_frame(records) if frame is None else frame
     if not df.empty:
         df = df.reset_index()
         for c in df.columns:  # mixed or object columns as text, so pyarrow gets one type each

@@ -237,12 +237,14 @@ class CampaignHistories:
 def _fly_histories(args):
     mission_path, controller, items, every = args
     from ..mission import load_mission
-    from ._flight import simulate
+    from ._flight import simulate_many
 
     m = load_mission(mission_path)
     out = []
-    for i, case in items:
-        r = simulate(m, controller, **case)
+    runs = simulate_many(m, controller, [case for _, case in items], _history=True)  # lockstep on the lanes
+    for (i, _case), r in zip(items, runs):
+        if isinstance(r, BaseException):
+            raise r
         h = r.history
         out.append((i, r.metrics["Qalpha_inf"], h["t"].to_numpy()[::every], h["mach"].to_numpy()[::every],
                     h["Qalpha"].to_numpy()[::every], h["beta"].to_numpy()[::every]))
@@ -419,12 +421,15 @@ def flight_set_objective(mission: Mission, winds: Sequence[str], n: int = 6, see
         ``objective(schedule) -> {indicator: mean over the flights}``; a flight that does not end
         ``ok`` counts with ten times the largest value of its indicator among the others.
     """
-    from ._flight import simulate
+    from ._flight import simulate_many
 
     cases = [c for w in winds for c in dispersed_cases(int(n), seed=int(seed), wind=w)]
 
     def objective(schedule) -> dict:
-        rs = [simulate(mission, schedule, _history=False, **c) for c in cases]
+        rs = simulate_many(mission, schedule, cases)  # the flights in lockstep on the lanes
+        for r in rs:
+            if isinstance(r, BaseException):
+                raise r
         out = {}
         for k in indicators:
             v = np.array([r.metrics[k] if r.status == "ok" else np.nan for r in rs], float)

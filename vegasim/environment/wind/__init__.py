@@ -13,7 +13,7 @@ from ._design import (SHEAR_EXPONENT, GUST_AMPLITUDE, GUST_WAVELENGTH, BUILDUP_T
                       kourou_background, kourou_envelope, GUST_SWEEP, DesignWindSpec, DESIGN_PROFILE_SPECS, DESIGN_PROFILES,
                       design_profiles_table)
 from ._profile import CSV_HEADER, ENVELOPE_PROFILE, FT, KT, WindError, WindProfile, buildup_profile
-from ._spec import Wind, WindSample, get_profile, make_wind
+from ._spec import Wind, WindSample, WindSampler, get_profile, make_wind
 from ._turbulence import (HIGH_ALT_BASE_FT, HIGH_ALT_SIGMA_MPS, HIGH_ALT_TABLE_M, H_MIN_FT, LOW_ALT_TOP_FT, L_HIGH_FT,
                           TURBULENCE_LEVELS, W20_KT, dryden_filter, turbulence_scale_length, turbulence_sigma)
 
@@ -22,6 +22,6 @@ __all__ = ["SHEAR_EXPONENT", "GUST_AMPLITUDE", "GUST_WAVELENGTH", "BUILDUP_THICK
            "design_profile", "qbo_wind", "kourou_background", "kourou_envelope", "GUST_SWEEP", "DesignWindSpec",
            "DESIGN_PROFILE_SPECS", "DESIGN_PROFILES", "design_profiles_table", "CSV_HEADER",
            "ENVELOPE_PROFILE", "FT", "KT", "WindError", "WindProfile", "buildup_profile", "Wind",
-           "WindSample", "get_profile", "make_wind", "HIGH_ALT_BASE_FT", "HIGH_ALT_SIGMA_MPS",
+           "WindSample", "WindSampler", "get_profile", "make_wind", "HIGH_ALT_BASE_FT", "HIGH_ALT_SIGMA_MPS",
            "HIGH_ALT_TABLE_M", "H_MIN_FT", "LOW_ALT_TOP_FT", "L_HIGH_FT", "TURBULENCE_LEVELS", "W20_KT",
            "dryden_filter", "turbulence_scale_length", "turbulence_sigma"]

@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
 from ._profile import ENVELOPE_PROFILE, WindError, WindProfile, _as_out
 from ._turbulence import TURBULENCE_LEVELS, _ar1_dryden, _check_level, turbulence_scale_length, turbulence_sigma
 
-__all__ = ["Wind", "WindSample", "get_profile", "make_wind"]
+__all__ = ["Wind", "WindSample", "WindSampler", "get_profile", "make_wind"]
 
 
 def _design_profiles() -> dict[str, "WindProfile"]:
@@ -232,27 +232,49 @@ class Wind:
             If ``t`` is not a finite, strictly increasing 1-D array, or ``h`` and ``V`` are not
             finite scalars or arrays of the shape of ``t``.
         """
+        return self.sampler(t, h).components(V, seed_or_rng)
+
+    def sampler(self, t: ArrayLike, h: ArrayLike) -> "WindSampler":
+        """The wind along one altitude history, ready to sample for many speeds and seeds.
+
+        What depends only on ``t`` and ``h`` (the steady wind, ``sigma(h)``, ``L(h)``) is
+        evaluated once; :meth:`WindSampler.components` then gives exactly what
+        :meth:`sample_components` gives (which calls it). A campaign's flights share the nominal
+        altitude history, so they share one sampler.
+
+        Parameters
+        ----------
+        t : array_like
+            Time [s], 1-D, strictly increasing.
+        h : array_like
+            Altitude [m] on ``t`` (or a scalar).
+
+        Returns
+        -------
+        WindSampler
+
+        Raises
+        ------
+        WindError
+            As :meth:`sample_components` for ``t`` and ``h``.
+        """
         t = np.asarray(t, dtype=float)
         if t.ndim != 1 or t.size < 1:
             raise WindError(f"t must be a non-empty 1-D array, got shape {t.shape}")
         if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
             raise WindError("t must be finite and strictly increasing")
         try:
-            h, V = (np.broadcast_to(np.asarray(x, dtype=float), t.shape).copy() for x in (h, V))
+            h = np.broadcast_to(np.asarray(h, dtype=float), t.shape).copy()
         except ValueError:
             raise WindError(f"h and V must be scalars or have the shape of t {t.shape}") from None
-        if not (np.all(np.isfinite(h)) and np.all(np.isfinite(V))):
+        if not np.all(np.isfinite(h)):
             raise WindError("h and V must be finite")
         steady = np.asarray(self.steady(h), dtype=float).reshape(t.shape)
-        sigma = np.zeros_like(t)
-        x = np.zeros_like(t)
-        if self.turbulence is not None:
-            rng = np.random.default_rng(seed_or_rng)
-            sigma = np.asarray(turbulence_sigma(h, self.turbulence), dtype=float).reshape(t.shape)
-            L = np.asarray(turbulence_scale_length(h), dtype=float).reshape(t.shape)
-            a = np.maximum(V - steady, self.v_min) / L
-            x = _ar1_dryden(t, a, sigma, rng.standard_normal(t.size))
-        return WindSample(t, h, V, steady, self.gain * x, sigma, seed_or_rng)
+        if self.turbulence is None:
+            return WindSampler(self, t, h, steady, None, None)
+        sigma = np.asarray(turbulence_sigma(h, self.turbulence), dtype=float).reshape(t.shape)
+        L = np.asarray(turbulence_scale_length(h), dtype=float).reshape(t.shape)
+        return WindSampler(self, t, h, steady, sigma, L)
 
     def sample(self, t: ArrayLike, h: ArrayLike, V: ArrayLike, seed_or_rng=None) -> np.ndarray:
         """Wind speed time series ``v_w(t)`` [m/s] along a flight.
@@ -292,6 +314,81 @@ class Wind:
         variance relaxes towards ``sigma(h)^2`` at rate ``2a``.
         """
         return self.sample_components(t, h, V, seed_or_rng).total
+
+
+@dataclass(frozen=True, eq=False)
+class WindSampler:
+    """A wind along one altitude history (:meth:`Wind.sampler`): sample it for a speed and a seed.
+
+    Parameters
+    ----------
+    wind : Wind
+        The wind.
+    t, h : numpy.ndarray
+        The time [s] and altitude [m] grid.
+    steady : numpy.ndarray
+        The steady wind on it, gain included [m/s].
+    sigma, L : numpy.ndarray or None
+        ``sigma(h)`` [m/s] and the scale length ``L(h)`` [m] (None without turbulence).
+    """
+
+    wind: Wind
+    t: np.ndarray
+    h: np.ndarray
+    steady: np.ndarray
+    sigma: np.ndarray | None
+    L: np.ndarray | None
+
+    def components(self, V: ArrayLike, seed_or_rng=None) -> WindSample:
+        """The steady and turbulent parts for the speed ``V`` (as :meth:`Wind.sample_components`).
+
+        Parameters
+        ----------
+        V : array_like
+            Vehicle speed [m/s] on the grid (or a scalar).
+        seed_or_rng : int, numpy.random.Generator or None, optional
+            Passed to :func:`numpy.random.default_rng`.
+
+        Returns
+        -------
+        WindSample
+
+        Raises
+        ------
+        WindError
+            ``V`` not finite or not of the grid's shape.
+        """
+        t = self.t
+        try:
+            V = np.broadcast_to(np.asarray(V, dtype=float), t.shape).copy()
+        except ValueError:
+            raise WindError(f"h and V must be scalars or have the shape of t {t.shape}") from None
+        if not np.all(np.isfinite(V)):
+            raise WindError("h and V must be finite")
+        x = np.zeros_like(t)
+        sigma = np.zeros_like(t) if self.sigma is None else self.sigma
+        if self.sigma is not None:
+            rng = np.random.default_rng(seed_or_rng)
+            a = np.maximum(V - self.steady, self.wind.v_min) / self.L
+            x = _ar1_dryden(t, a, self.sigma, rng.standard_normal(t.size))
+        return WindSample(t, self.h, V, self.steady, self.wind.gain * x, sigma, seed_or_rng)
+
+    def sample(self, V: ArrayLike, seed_or_rng=None) -> np.ndarray:
+        """The wind ``v_w`` [m/s] for the speed ``V`` (as :meth:`Wind.sample`).
+
+        Parameters
+        ----------
+        V : array_like
+            Vehicle speed [m/s] on the grid (or a scalar).
+        seed_or_rng : int, numpy.random.Generator or None, optional
+            Passed to :func:`numpy.random.default_rng`.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``v_w`` on the grid, gain included.
+        """
+        return self.components(V, seed_or_rng).total
 
 
 def make_wind(spec: Union[None, str, os.PathLike, Mapping[str, Any], Wind, WindProfile]) -> Wind:
