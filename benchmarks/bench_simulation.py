@@ -78,8 +78,9 @@ def main(argv=None) -> None:
     cases = dispersed_cases(args.flights)
     t = time.perf_counter()
     S.simulate(m, sched, **cases[0])  # compile (or load) the kernel, build the schedules
+    lk = S.lane_kernel(2, 1 / m.value("controller", "rate"), S.N_SUB)
     print(f"controller: {cname}; kernel ready in {time.perf_counter() - t:.1f} s "
-          f"(backend {S.flight_kernel(2, 1 / m.value('controller', 'rate'))[1]}, "
+          f"(backend {f'simd: {lk.isa}, {lk.lanes} lanes' if lk else S.flight_kernel(2, 1 / m.value('controller', 'rate'))[1]}, "
           f"sub-step {1e3 / m.value('controller', 'rate') / S.N_SUB:.0f} ms + delay node, {os.cpu_count()} CPUs)")
 
     # 1. campaign on the workers
