@@ -265,6 +265,46 @@ def test_cached_wind_sampler_equals_a_fresh_sample(mission, sched):
     assert not np.array_equal(a.V, b.V) and not np.array_equal(a.v_w, b.v_w)  # the speed enters the Dryden pole
 
 
+def _numpy_coefficients(tab, dt):
+    """An independent numpy transcription of the Tustin discretisation (the kernel's own is SX)."""
+    g = dict(zip(("Kp", "Kd", "Kz", "Kzd", "h1_wz", "h1_wp", "notch_w", "notch_zn", "notch_zd", "lp_w", "lp_zeta"),
+                 np.asarray(tab, float).T))
+    c = 2.0 / dt
+    ident = g["h1_wz"] == g["h1_wp"]
+    wz, wp = np.where(ident, 1.0, g["h1_wz"]), np.where(ident, 1.0, g["h1_wp"])
+    h1 = [np.where(ident, 1.0, (c / wz + 1) / (c / wp + 1)), np.where(ident, 0.0, (1 - c / wz) / (c / wp + 1)),
+          np.where(ident, 0.0, (1 - c / wp) / (c / wp + 1))]
+
+    def biquad(n2, n1, n0, d1, d0, w):
+        on = w > 0
+        ws = np.where(on, w, 1.0)
+        cw = np.where(on, ws / np.tan(ws * dt / 2), c)
+        a0 = cw**2 + d1 * cw + d0
+        vals = [(n2 * cw**2 + n1 * cw + n0) / a0, 2 * (n0 - n2 * cw**2) / a0, (n2 * cw**2 - n1 * cw + n0) / a0,
+                2 * (d0 - cw**2) / a0, (cw**2 - d1 * cw + d0) / a0]
+        return [np.where(on, v, o) for v, o in zip(vals, (1.0, 0.0, 0.0, 0.0, 0.0))]
+
+    w3, w4 = g["notch_w"], g["lp_w"]
+    h3 = biquad(1.0, 2 * g["notch_zn"] * w3, w3**2, 2 * g["notch_zd"] * w3, w3**2, w3)
+    h4 = biquad(0.0, 0.0, w4**2, 2 * g["lp_zeta"] * w4, w4**2, w4)
+    return np.column_stack([g["Kp"], g["Kd"], g["Kz"], g["Kzd"], *h1, *h3, *h4])
+
+
+def test_kernel_discretisation_equals_a_numpy_transcription():
+    """The law's coefficients the kernel computes (SX, every period) against an independent numpy
+    transcription of the same formulas: equal to a few ulp (the two order the same operations
+    differently in places, e.g. c^2 as a square)."""
+    rng = np.random.default_rng(1)
+    tab = rng.uniform(0.2, 30.0, (60, 11))
+    tab[::4, 6] = 0.0  # notch off
+    tab[1::5, 9] = 0.0  # low-pass off
+    tab[2::3, 5] = tab[2::3, 4]  # H1 the identity
+    a, b = controller_coefficients(tab, T), _numpy_coefficients(tab, T)
+    assert np.allclose(a, b, rtol=1e-13, atol=1e-15)
+    assert np.array_equal(a[::4, 7:12], np.tile([1.0, 0.0, 0.0, 0.0, 0.0], (15, 1)))
+    assert np.array_equal(a[2::3, 4:7], np.tile([1.0, 0.0, 0.0], (20, 1)))
+
+
 def test_controller_coefficients_rows_are_independent():
     """Rows with the filters on, off and H1 the identity, computed together, equal each row
     computed alone (the fast paths for all-on rows give the same numbers)."""

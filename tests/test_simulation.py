@@ -72,12 +72,12 @@ def _step_run(mission, amp, delta, n_sub=S.N_SUB, periods=40, k0=5):
     beta_c is the step (the launcher feedback contributes 1e-9 psi, negligible)."""
     su = S._setup(mission, pole_placement_schedule(mission), None, delta, 0, 2, T, 50.0, 50.0 + periods * T,
                   50.0, 0.0, None)
-    coef = np.zeros_like(su.coef)
-    coef[:, 0] = 1e-9
-    coef[:, [4, 7, 12]] = 1.0
+    law = np.zeros_like(su.law)  # Kp = 1e-9, the other gains 0, H1 the identity, no notch, no low-pass
+    law[:, 0] = 1e-9
+    law[:, 4:6] = 1.0
     noise = np.zeros_like(su.noise)
     noise[k0:, 0] = amp / 1e-9
-    su = dataclasses.replace(su, coef=coef, noise=noise)
+    su = dataclasses.replace(su, law=law, noise=noise)
     X, O, _ = S._run_kernel(su, 2, T, n_sub, "auto", S.DIVERGENCE_LIMITS)
     return su, X[:, 8], X[:, 9], O[:, 6]
 

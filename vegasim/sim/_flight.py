@@ -172,7 +172,7 @@ class _Setup:
     p: np.ndarray          # (n+1, n_p) physical parameters at t_k
     v_w: np.ndarray        # (n+1,)
     noise: np.ndarray      # (n, 4)
-    coef: np.ndarray       # (n, 17)
+    law: np.ndarray        # (n, 11) the law's gain and filter parameters per period (GAIN_COLUMNS + FILTER_COLUMNS)
     const: np.ndarray      # (5 + N_BUFFER,)
     mach: np.ndarray
     h: np.ndarray
@@ -276,8 +276,7 @@ def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int,
     ss, ww = np.random.SeedSequence(seed).spawn(2)
     vw = _wind_sampler(m, wind, g).sample(V, np.random.default_rng(ww))
     nz = noise * NOISE_STD * np.random.default_rng(ss).standard_normal((n, 4))
-    rows = _interp_rows(v_ng[:n], np.asarray(sched.v_ng, dtype=float), sched.table())
-    coef = controller_coefficients(rows, T)
+    law = _interp_rows(v_ng[:n], np.asarray(sched.v_ng, dtype=float), sched.table())  # discretised by the kernel
     tau = delay_value(m, delta)
     nd = int(math.floor(tau / T + 1e-12))
     if not 0 <= nd < N_BUFFER:
@@ -290,7 +289,7 @@ def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int,
     X0 = np.zeros(g["nx"]) if x0 is None else np.asarray(x0, dtype=float).ravel()
     if X0.shape != (g["nx"],):
         raise ValueError(f"x0 must have {g['nx']} elements ({', '.join(state_names(modes))})")
-    return _Setup(t, p, vw, nz, coef, const, mach, h, V, v_ng, m.qalpha_max(mach), X0, tau)
+    return _Setup(t, p, vw, nz, law, const, mach, h, V, v_ng, m.qalpha_max(mach), X0, tau)
 
 
 def _run_kernel(su: _Setup, modes: int, T: float, n_sub: int, backend: str, limits):
@@ -301,13 +300,13 @@ def _run_kernel(su: _Setup, modes: int, T: float, n_sub: int, backend: str, limi
     npad = nchunk * CHUNK
     npar = su.p.shape[1]
     # the per-period inputs, column k for period k (Fortran order: one chunk is one contiguous block)
-    W = np.empty((2 * npar + 2 + 4 + su.coef.shape[1], npad), order="F")
+    W = np.empty((2 * npar + 2 + 4 + su.law.shape[1], npad), order="F")
     W[:npar, :n] = su.p[:n].T
     W[npar:2 * npar, :n] = su.p[1:n + 1].T
     W[2 * npar, :n] = su.v_w[:n]
     W[2 * npar + 1, :n] = su.v_w[1:n + 1]
     W[2 * npar + 2:2 * npar + 6, :n] = su.noise.T
-    W[2 * npar + 6:, :n] = su.coef.T
+    W[2 * npar + 6:, :n] = su.law.T
     if npad > n:  # padding periods after the flight: the last period repeated, no noise
         W[:, n:] = W[:, n - 1:n]
         W[2 * npar + 2:2 * npar + 6, n:] = 0.0
@@ -355,13 +354,14 @@ def _run_scipy(su: _Setup, modes: int, T: float, rtol: float, atol: float, limit
     buf = np.zeros(N_BUFFER + 1)
     Xs, Os = [], []
     dyn, outf, auxf = mdl.dynamics, mdl.outputs, mdl.aux
+    coef = controller_coefficients(su.law, T)  # the kernel's discretisation, on numbers
     for k_ in range(n):
         pa, pb, vwa, vwb = su.p[k_], su.p[k_ + 1], su.v_w[k_], su.v_w[k_ + 1]
         u0 = np.array([x[nx], x[nx + 1], 0.0, vwa])
         y = np.asarray(outf(x[:nx], u0, pa, zs, zd)).ravel()
         al = float(auxf(x[:nx], u0, pa, zs, zd)[0])
         e = y[1:5] + su.noise[k_]
-        c = su.coef[k_]
+        c = coef[k_]
         p1 = c[4] * e[0] + xc[0]
         s = c[0] * p1 + c[1] * e[1] + c[2] * e[2] + c[3] * e[3]
         n3 = c[7] * s + xc[1]
@@ -665,7 +665,7 @@ def _run_lane_group(kern, grp: list, limits: list) -> list:
     P = [f64(su.p, dtype=float) for su in grp]
     VW = [f64(su.v_w, dtype=float) for su in grp]
     NZ = [f64(su.noise, dtype=float) for su in grp]
-    CF = [f64(su.coef, dtype=float) for su in grp]
+    LAW = [f64(su.law, dtype=float) for su in grp]
     C = np.stack([su.const for su in grp], axis=1)
     Xs = [np.zeros((npad + 1, kern.nX)) for _ in grp]  # row k = state at t_k
     O = [np.full((npad, kern.nout), np.nan) for _ in grp]
@@ -674,7 +674,7 @@ def _run_lane_group(kern, grp: list, limits: list) -> list:
     # a group that is not full: its first flight again in the free lanes (the same arrays, read and
     # written with the same values, so the flight's bits do not depend on the lane count)
     pad = L - nreal
-    lanes = [a + [a[0]] * pad for a in (Xs, P, VW, NZ, CF, O)]
+    lanes = [a + [a[0]] * pad for a in (Xs, P, VW, NZ, LAW, O)]
     C = np.ascontiguousarray(np.concatenate([C, np.repeat(C[:, :1], pad, axis=1)], axis=1))
     run = kern.bind(*lanes[:5], C, lanes[5])
     done, active = [0] * nreal, [True] * nreal

@@ -12,7 +12,7 @@ One control period (``T = 1/rate``, ``t_k = t0 + k T``)::
 
     y_k      = INS outputs at t_k + white noise (given per period)
     beta_c,k = discrete law (Tustin, as :func:`vegasim.controller.discrete_law`)
-               with the coefficients of the period (:func:`controller_coefficients`)
+               with the coefficients of the period (:func:`_law_coefficients`)
     actuator input = ZOH command delayed by tau (a true transport delay)
     [t_k, t_k+1]: RK4 sub-steps of launcher + TVC actuator ODE with limits
 
@@ -31,9 +31,9 @@ Modelling choices of the step:
   ``[-max_deflection, max_deflection]`` (mechanical stop, ``beta_dot = 0`` there)
   after every sub-step. ``beta_ddot`` feeds the tail-wag-dog input.
 * **Control law.** The gains and filter *parameters* of each period (interpolated in ``v_ng``
-  by :func:`vegasim.sim.simulate`) are discretised exactly as
+  by :func:`vegasim.sim.simulate`) are discretised in the step, every period, exactly as
   :func:`~vegasim.controller.discrete_law` does (Tustin; H3 and H4 prewarped at their own
-  frequencies, :func:`controller_coefficients`); the filters run in direct form II transposed
+  frequencies, :func:`_law_coefficients`); the filters run in direct form II transposed
   with the time-varying coefficients.
 * **Parameters and wind** are given at ``t_k`` and ``t_k+1``. The parameters are held inside
   each period at the mean of the two (the midpoint rule, second order: the rhs does not
@@ -83,6 +83,8 @@ CHUNK = 250
 
 _N_COEF = 17  # Kp Kd Kz Kzd | H1 b0 b1 a1 | H3 b0 b1 b2 a1 a2 | H4 b0 b1 b2 a1 a2
 
+_N_LAW = len(GAIN_COLUMNS) + len(FILTER_COLUMNS)  # the law's parameters per period (11), discretised in the step
+
 
 _KERNELS: dict = {}
 
@@ -91,18 +93,52 @@ _KERNELS: dict = {}
 _CFLAGS = "-O3 -fno-math-errno"
 
 
-def _tustin_biquad(n2, n1, n0, d2, d1, d0, c):
-    """Tustin map s = c (z-1)/(z+1) of (n2 s^2 + n1 s + n0)/(d2 s^2 + d1 s + d0); arrays."""
-    c2 = c * c
-    B = np.stack([n2 * c2 + n1 * c + n0, 2 * (n0 - n2 * c2), n2 * c2 - n1 * c + n0])
-    A = np.stack([d2 * c2 + d1 * c + d0, 2 * (d0 - d2 * c2), d2 * c2 - d1 * c + d0])
-    return B / A[0], A[1:] / A[0]
+def _law_coefficients(par, dt: float):
+    """The discrete law's coefficients from its parameters, as CasADi SX (one period).
+
+    ``par``: the 11 parameters ``GAIN_COLUMNS + FILTER_COLUMNS``; returns the 17 coefficients
+    ``Kp Kd Kz Kzd | H1 b0 b1 a1 | H3 b0 b1 b2 a1 a2 | H4 b0 b1 b2 a1 a2`` (normalised by ``a0``),
+    the discretisation of :func:`vegasim.controller.discrete_law`: Tustin, H3 and H4 prewarped at
+    their own frequencies, H1 not. ``h1_wz == h1_wp`` makes H1 the identity, ``notch_w <= 0`` or
+    ``lp_w <= 0`` disables that filter (coefficients ``1 0 0 | 0 0``). The flight step evaluates
+    it every period on the scheduled parameters; :func:`controller_coefficients` evaluates the same
+    expression on numbers.
+    """
+    K = par[:4]
+    wz, wp, w3, zn, zd, w4, zl = (par[i] for i in range(4, 11))
+    c = 2.0 / dt
+    ident = wz == wp
+    wz1, wp1 = ca.if_else(ident, 1.0, wz), ca.if_else(ident, 1.0, wp)
+    b0, b1 = c / wz1 + 1, 1 - c / wz1
+    a0, a1 = c / wp1 + 1, 1 - c / wp1
+    h1 = [ca.if_else(ident, 1.0, b0 / a0), ca.if_else(ident, 0.0, b1 / a0), ca.if_else(ident, 0.0, a1 / a0)]
+
+    def biquad(n2, n1, n0, d2, d1, d0, w):
+        """Tustin s = cw (z-1)/(z+1), cw prewarped at w, of (n2 s^2 + n1 s + n0)/(d2 s^2 + d1 s + d0)."""
+        on = w > 0
+        ws = ca.if_else(on, w, 1.0)
+        cw = ca.if_else(on, ws / ca.tan(ws * dt / 2), c)
+        c2 = cw * cw
+        B = [n2 * c2 + n1 * cw + n0, 2 * (n0 - n2 * c2), n2 * c2 - n1 * cw + n0]
+        A = [d2 * c2 + d1 * cw + d0, 2 * (d0 - d2 * c2), d2 * c2 - d1 * cw + d0]
+        off = [1.0, 0.0, 0.0, 0.0, 0.0]
+        return [ca.if_else(on, v, o) for v, o in zip([B[0] / A[0], B[1] / A[0], B[2] / A[0], A[1] / A[0],
+                                                      A[2] / A[0]], off)]
+
+    h3 = biquad(1.0, 2 * zn * w3, w3 * w3, 1.0, 2 * zd * w3, w3 * w3, w3)
+    h4 = biquad(0.0, 0.0, w4 * w4, 1.0, 2 * zl * w4, w4 * w4, w4)
+    return ca.vertcat(K, *h1, *h3, *h4)
+
+
+_COEF_FN: dict = {}
 
 
 def controller_coefficients(tab: np.ndarray, dt: float) -> np.ndarray:
     """Discrete-law coefficients of each control period from its gain and filter parameters.
 
-    Same discretisation as :func:`vegasim.controller.discrete_law` (Tustin; H3, H4 prewarped).
+    The expression the flight kernel evaluates every period (:func:`_law_coefficients`), here
+    on numbers: the discretisation of :func:`vegasim.controller.discrete_law` (Tustin; H3, H4
+    prewarped). Used by the ``scipy`` peer and the tests.
 
     Parameters
     ----------
@@ -120,63 +156,38 @@ def controller_coefficients(tab: np.ndarray, dt: float) -> np.ndarray:
         ``(n, 17)``: ``Kp Kd Kz Kzd | H1 b0 b1 a1 | H3 b0 b1 b2 a1 a2 | H4 b0 b1 b2 a1 a2``
         (discrete coefficients normalised by ``a0``).
     """
-    cols = np.ascontiguousarray(np.asarray(tab, dtype=float).T)  # one contiguous row per column
-    g = dict(zip(GAIN_COLUMNS + FILTER_COLUMNS, cols))
-    n = cols.shape[1]
-    out = np.empty((n, _N_COEF))
-    out[:, :4] = cols[:4].T  # the gains
-    # H1 (s/wz + 1)/(s/wp + 1), no prewarp; identity when wz == wp
-    c = 2.0 / dt
-    ident = g["h1_wz"] == g["h1_wp"]
-    wz, wp = g["h1_wz"], g["h1_wp"]
-    if ident.any():
-        wz, wp = np.where(ident, 1.0, wz), np.where(ident, 1.0, wp)
-    b0, b1 = (c / wz + 1), (1 - c / wz)
-    a0, a1 = (c / wp + 1), (1 - c / wp)
-    out[:, 4], out[:, 5], out[:, 6] = b0 / a0, b1 / a0, a1 / a0
-    if ident.any():
-        out[ident, 4], out[ident, 5], out[ident, 6] = 1.0, 0.0, 0.0
-
-    def prewarped(w, on):
-        if on.all():
-            return w / np.tan(w * dt / 2)
-        wsafe = np.where(on, w, 1.0)
-        return np.where(on, wsafe / np.tan(wsafe * dt / 2), 2.0 / dt)
-
-    def biquad(col, n2, n1, n0, d2, d1, d0, w, on):  # Tustin of the biquad into out[:, col:col+5]
-        B, A = _tustin_biquad(n2, n1, n0, d2, d1, d0, prewarped(w, on))
-        out[:, col:col + 3], out[:, col + 3:col + 5] = B.T, A.T
-        if not on.all():  # filter off: B = (1, 0, 0), A = (0, 0)
-            out[~on, col:col + 5] = (1.0, 0.0, 0.0, 0.0, 0.0)
-
-    one, zero = np.ones(n), np.zeros(n)
-    w3 = g["notch_w"]
-    biquad(7, one, 2 * g["notch_zn"] * w3, w3**2, one, 2 * g["notch_zd"] * w3, w3**2, w3, w3 > 0)
-    w4 = g["lp_w"]
-    biquad(12, zero, zero, w4**2, one, 2 * g["lp_zeta"] * w4, w4**2, w4, w4 > 0)
-    return out
+    tab = np.asarray(tab, dtype=float)
+    if tab.ndim != 2 or tab.shape[1] != _N_LAW:
+        raise ValueError(f"controller_coefficients: rows of {_N_LAW} parameters expected, got shape {tab.shape}")
+    f = _COEF_FN.get(float(dt))
+    if f is None:
+        par = ca.SX.sym("par", _N_LAW)
+        f = _COEF_FN[float(dt)] = ca.Function("law_coefficients", [par], [_law_coefficients(par, float(dt))])
+    if len(tab) == 0:
+        return np.zeros((0, _N_COEF))
+    return np.asarray(f.map(len(tab))(tab.T)).T
 
 
 def _build_step(modes: int, T: float, n_sub: int) -> ca.Function:
     """One control period as an SX Function (calls the model's Functions symbolically).
 
     step(X, w, c) -> (X_next, out). ``X = [x (nx), beta, beta_dot, xc (5), buffer (N_BUFFER)]``;
-    ``w`` per period: ``p_a, p_b`` (parameters at t_k, t_k+1), ``v_w,a, v_w,b``, noise (4),
-    controller coefficients (17); ``c`` per flight: ``tau_f, wn, zeta, max_def, max_rate,
+    ``w`` per period: ``p_a, p_b`` (parameters at t_k, t_k+1), ``v_w,a, v_w,b``, noise (4), the
+    law's 11 parameters (discretised here, :func:`_law_coefficients`); ``c`` per flight: ``tau_f, wn, zeta, max_def, max_rate,
     sel (N_BUFFER one-hot of n = floor(tau/T))``.
     """
     mdl = build_model(modes)
     nx, npar = mdl.nx, mdl.np
     nX = nx + 2 + 5 + N_BUFFER
     X = ca.SX.sym("X", nX)
-    nw = 2 * npar + 2 + 4 + _N_COEF
+    nw = 2 * npar + 2 + 4 + _N_LAW
     w = ca.SX.sym("w", nw)
     c = ca.SX.sym("c", 5 + N_BUFFER)
     zs, zd = ca.DM.zeros(npar, len(FLAGS)), ca.DM.zeros(len(FLAGS))
     pa, pb = w[:npar], w[npar:2 * npar]
     vwa, vwb = w[2 * npar], w[2 * npar + 1]
     noise = w[2 * npar + 2:2 * npar + 6]
-    k = w[2 * npar + 6:]
+    k = _law_coefficients(w[2 * npar + 6:], T)
     tau_f, wn, zeta, bmax, rmax = c[0], c[1], c[2], c[3], c[4]
     sel = c[5:]
 

@@ -211,22 +211,22 @@ static inline void {name}({", ".join(args)}) {{
 """
 
 
-def _driver(step_name: str, name: str, nX: int, npar: int, n_noise: int, n_coef: int, nout: int, nc: int) -> str:
+def _driver(step_name: str, name: str, nX: int, npar: int, n_noise: int, n_law: int, nout: int, nc: int) -> str:
     """The chunk loop over each flight's own arrays (row-major, one row per control instant).
 
     Per lane ``l``: ``Xs[l]`` ``(npad+1, nX)`` (row k = state at t_k; row k0 read, rows
     k0+1 .. k0+nper written), ``P[l]`` ``(n+1, npar)`` parameters, ``VW[l]`` ``(n+1,)`` wind,
-    ``NZ[l]`` ``(n, n_noise)`` sensor noise, ``CF[l]`` ``(n, n_coef)`` law coefficients, ``N[l] = n``
+    ``NZ[l]`` ``(n, n_noise)`` sensor noise, ``LAW[l]`` ``(n, n_law)`` the law's parameters, ``N[l] = n``
     and ``O[l]`` ``(npad, nout)``; ``C`` ``(nc, L)`` interleaved. Period k's step input is
-    ``[p_k, p_k+1, v_w,k, v_w,k+1, noise_k, coef_k]`` (the scalar kernel's ``w``); past the flight's
+    ``[p_k, p_k+1, v_w,k, v_w,k+1, noise_k, law_k]`` (the scalar kernel's ``w``); past the flight's
     end (``k >= n``) the last period again without noise (as the scalar kernel's padding). The rows
     are gathered into the step's interleaved layout and its outputs scattered back: a few hundred
     moves per period against the step's thousands of vector operations.
     """
-    nw = 2 * npar + 2 + n_noise + n_coef
+    nw = 2 * npar + 2 + n_noise + n_law
     return f"""
 int {name}(int k0, int nper, double* const* Xs, const double* const* P, const double* const* VW,
-           const double* const* NZ, const double* const* CF, const int* N, const double* C, double* const* O) {{
+           const double* const* NZ, const double* const* LAW, const int* N, const double* C, double* const* O) {{
   double x[2][{nX}*L], w[{nw}*L], o[{nout}*L];
   int cur = 0;
   for (int l = 0; l < L; l++)
@@ -240,7 +240,7 @@ int {name}(int k0, int nper, double* const* Xs, const double* const* P, const do
       w[{2 * npar}*L + l] = VW[l][kk];
       w[{2 * npar + 1}*L + l] = VW[l][kk + 1];
       for (int j = 0; j < {n_noise}; j++) w[({2 * npar + 2} + j)*L + l] = pad ? 0.0 : NZ[l][kk*{n_noise} + j];
-      for (int j = 0; j < {n_coef}; j++) w[({2 * npar + 2 + n_noise} + j)*L + l] = CF[l][kk*{n_coef} + j];
+      for (int j = 0; j < {n_law}; j++) w[({2 * npar + 2 + n_noise} + j)*L + l] = LAW[l][kk*{n_law} + j];
     }}
     {step_name}(x[cur], w, C, x[1 - cur], o);
     cur = 1 - cur;
@@ -252,7 +252,7 @@ int {name}(int k0, int nper, double* const* Xs, const double* const* P, const do
   return 0;
 }}
 int {name}_lanes(void) {{ return L; }}
-void {name}_dims(int* d) {{ d[0] = {nX}; d[1] = {npar}; d[2] = {n_noise}; d[3] = {n_coef}; d[4] = {nout}; d[5] = {nc}; }}
+void {name}_dims(int* d) {{ d[0] = {nX}; d[1] = {npar}; d[2] = {n_noise}; d[3] = {n_law}; d[4] = {nout}; d[5] = {nc}; }}
 """
 
 
@@ -276,21 +276,21 @@ class LaneKernel:
         dims = (ctypes.c_int * 6)()
         getattr(self.lib, name + "_dims")(dims)
         self.isa = isa
-        self.nX, self.npar, self.n_noise, self.n_coef, self.nout, self.nc = (int(v) for v in dims)
+        self.nX, self.npar, self.n_noise, self.n_law, self.nout, self.nc = (int(v) for v in dims)
 
-    def bind(self, Xs: list, P: list, VW: list, NZ: list, CF: list, C: np.ndarray, O: list):
+    def bind(self, Xs: list, P: list, VW: list, NZ: list, LAW: list, C: np.ndarray, O: list):
         """Check a group's arrays once and return ``run(k0, nper)``, which integrates periods
         ``k0 .. k0+nper-1`` of every lane in place.
 
         One C-contiguous float64 array per lane in each list: ``Xs`` ``(npad+1, nX)`` (row k =
         state at t_k; row k0 is read, rows k0+1 .. k0+nper written), ``P`` ``(n+1, npar)``,
-        ``VW`` ``(n+1,)``, ``NZ`` ``(n, n_noise)``, ``CF`` ``(n, n_coef)``, ``O`` ``(npad, nout)``;
+        ``VW`` ``(n+1,)``, ``NZ`` ``(n, n_noise)``, ``LAW`` ``(n, n_law)``, ``O`` ``(npad, nout)``;
         ``C`` ``(nc, lanes)`` C-contiguous (lane index fastest). Periods past a flight's ``n``
         repeat its last one without noise. The arrays must stay alive while ``run`` is used.
         """
         L = self.lanes
-        ns = [len(c) for c in CF]
-        checks = ((Xs, self.nX, None), (P, self.npar, 1), (NZ, self.n_noise, 0), (CF, self.n_coef, 0),
+        ns = [len(c) for c in LAW]
+        checks = ((Xs, self.nX, None), (P, self.npar, 1), (NZ, self.n_noise, 0), (LAW, self.n_law, 0),
                   (O, self.nout, None))
         for arrs, width, extra in checks:
             if len(arrs) != L or any(a.dtype != np.float64 or not a.flags.c_contiguous or a.ndim != 2
@@ -305,7 +305,7 @@ class LaneKernel:
             raise ValueError(f"lane kernel: constants {C.shape}, expected ({self.nc}, {L})")
         npad = min(min(len(o) for o in O), min(len(x) for x in Xs) - 1)
         ptr = ctypes.c_void_p * L
-        args = [ptr(*(a.ctypes.data for a in arrs)) for arrs in (Xs, P, VW, NZ, CF)]
+        args = [ptr(*(a.ctypes.data for a in arrs)) for arrs in (Xs, P, VW, NZ, LAW)]
         args += [(ctypes.c_int * L)(*ns), C.ctypes.data, ptr(*(a.ctypes.data for a in O))]
         f = self.f
 
@@ -335,14 +335,14 @@ def _build(modes: int, T: float, n_sub: int, isa: str, key: str) -> pathlib.Path
     cc = shutil.which(os.environ.get("CC", "gcc"))
     if cc is None:
         return None
-    from ._kernel import _N_COEF, _build_step
+    from ._kernel import _N_LAW, _build_step
 
     step = _build_step(modes, T, n_sub)
     _need, letter, lanes, isa_flags = _ISAS[isa]
     src = lane_source(step, "vegasim_lane_step", lanes, letter)
     n_noise = 4
-    npar = (step.size1_in(1) - 2 - n_noise - _N_COEF) // 2  # w = [p_a, p_b, v_w,a, v_w,b, noise, coef]
-    src += _driver("vegasim_lane_step", name, step.size1_in(0), npar, n_noise, _N_COEF, step.size1_out(1),
+    npar = (step.size1_in(1) - 2 - n_noise - _N_LAW) // 2  # w = [p_a, p_b, v_w,a, v_w,b, noise, law]
+    src += _driver("vegasim_lane_step", name, step.size1_in(0), npar, n_noise, _N_LAW, step.size1_out(1),
                    step.size1_in(2))
     with tempfile.TemporaryDirectory() as tmp:
         c = pathlib.Path(tmp) / f"{name}.c"
