@@ -202,3 +202,20 @@ def test_vega_mission_names_the_first_table_to_regenerate_and_derive_fixes_it(fo
     assert "wrote" in out and "bending.csv" in out
     assert "baseline_rule.csv: derived table is stale" in err and "vega baseline --search" in err
     check_derived(folder, ["mass_properties.csv", "bending.csv", "qalpha_envelope.csv"])
+
+
+def test_a_copied_mission_is_told_to_run_its_own_script(tmp_path):
+    """A mission copied from a bundled one keeps its derived.json, whose recorded command names the
+    bundled folder's derive_tables.py: the stale message names the copy's own script instead."""
+    dst = tmp_path / "my-launcher"
+    shutil.copytree(vegasim.mission.MISSIONS_DIR / "vega-c-like", dst)
+    outline = dst / "outline.csv"
+    lines = outline.read_text().splitlines()
+    i = 1 + next(k for k, ln in enumerate(lines) if ln and not ln.startswith("#") and ln[0].isdigit())
+    x, r = lines[i].split(",")[:2]  # the second station: a nose 1 % wider
+    lines[i] = ",".join([x, str(float(r) * 1.01)] + lines[i].split(",")[2:])
+    outline.write_text("\n".join(lines) + "\n")
+    with pytest.raises(StaleError) as ei:
+        check_derived(dst)
+    msg = str(ei.value)
+    assert f"python {dst / 'derive_tables.py'}" in msg and "missions/vega-c-like" not in msg, msg

@@ -56,8 +56,9 @@ def _derive(folder) -> None:
         raise ValueError(f"{folder / 'stack.csv'}: no stack description: --derive needs stack.csv, "
                          "stack_items.csv and mission.toml [structure] (see missions/vv05-like)")
     derive_structural_tables(folder, by=DERIVE_BY)
-    print("the thrust table and the baseline rule are derived elsewhere: the mission's derive_tables.py "
-          "(vegasim.mission.derive_thrust_table), `vega baseline --search`")
+    print("the thrust table and the aero deck are derived elsewhere: the mission's derive_tables.py "
+          "(vegasim.mission.derive_thrust_table, derive_aero_tables: the deck needs its axial force); the "
+          "baseline rule by `vega baseline --search`")
 
 
 def register(sub, common) -> None:

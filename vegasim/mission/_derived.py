@@ -304,7 +304,7 @@ def check_derived(folder, tables: str | Sequence[str] | None = None) -> None:
         if rec is None:
             continue
         path = folder / name
-        fix = f"regenerate it with `{rec.get('by', 'its derivation script')}`"
+        fix = f"regenerate it with `{_regenerate_with(folder, rec.get('by'))}`"
         if not path.is_file():
             raise StaleError(f"{path}: derived table is missing; {fix}")
         now = fingerprint(folder, rec.get("inputs", []))
@@ -317,6 +317,20 @@ def check_derived(folder, tables: str | Sequence[str] | None = None) -> None:
                 raise StaleError(f"{path}: derived table is stale: {what}; {fix}")
         if data_digest(path) != rec.get("digest"):
             raise StaleError(f"{path}: derived table was edited after it was derived; {fix}")
+
+
+def _regenerate_with(folder: pathlib.Path, by) -> str:
+    """The command recorded for a table, for this folder: a mission copied from another keeps the
+    other's records, whose ``python <its folder>/derive_tables.py`` would regenerate the original's
+    tables, so it names this folder's own script (when it has one)."""
+    if not isinstance(by, str) or not by.strip():
+        return "its derivation script"
+    words = by.split()
+    script = folder / "derive_tables.py"
+    if len(words) == 2 and words[0] in ("python", "python3") and words[1].endswith("derive_tables.py") \
+            and script.is_file():
+        return f"{words[0]} {script}"
+    return by
 
 
 def write_derived_csv(path, df: pd.DataFrame, title: str | Sequence[str], docs: Mapping[str, tuple[str, str]],
