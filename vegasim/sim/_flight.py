@@ -39,6 +39,7 @@ by sqrt(number of samples)).
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import os
 from dataclasses import dataclass
@@ -596,19 +597,22 @@ def simulate(mission: Mission | str, controller="baseline", wind=None, delta: Ma
     if backend not in _BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(_BACKENDS)}, not {backend!r}")
     pr = _prepare(m, controller, wind, delta, seed, modes, dt, t_end, t0, noise, freeze_t, x0, limits)
-    if backend == "scipy":
-        Xs, Os, used = _run_scipy(pr.su, modes, pr.T, rtol, atol, pr.lim)
-    else:
-        lanes = lane_kernel(modes, pr.T, pr.n_sub) if backend in ("auto", "simd") else None
-        if lanes is not None:
-            (Xs, Os), = _run_lanes(lanes, [pr.su], [pr.lim])
-            used = "simd"
-        elif backend == "simd":
-            raise RuntimeError("backend 'simd': no lane kernel on this machine (needs x86-64 Linux, glibc >= 2.35 "
-                               "with libmvec, AVX2 or SSE4.2 and a C compiler; $VEGASIM_SIMD not 'off')")
-        else:
-            Xs, Os, used = _run_kernel(pr.su, modes, pr.T, pr.n_sub, backend, pr.lim)
+    Xs, Os, used = _integrate(pr, backend, rtol, atol)
     return _finish(m, pr, Xs, Os, used, _history)
+
+
+def _integrate(pr: "_Prepared", backend: str, rtol: float, atol: float):
+    """One prepared flight through ``backend``: ``(Xs, Os, backend used)``."""
+    if backend == "scipy":
+        return _run_scipy(pr.su, pr.modes, pr.T, rtol, atol, pr.lim)
+    lanes = lane_kernel(pr.modes, pr.T, pr.n_sub) if backend in ("auto", "simd") else None
+    if lanes is not None:
+        (Xs, Os), = _run_lanes(lanes, [pr.su], [pr.lim])
+        return Xs, Os, "simd"
+    if backend == "simd":
+        raise RuntimeError("backend 'simd': no lane kernel on this machine (needs x86-64 Linux, glibc >= 2.35 "
+                           "with libmvec, AVX2 or SSE4.2 and a C compiler; $VEGASIM_SIMD not 'off')")
+    return _run_kernel(pr.su, pr.modes, pr.T, pr.n_sub, backend, pr.lim)
 
 
 #: the backends of :func:`simulate`
@@ -734,7 +738,7 @@ def _finish(m: Mission, pr: _Prepared, Xs: np.ndarray, Os: np.ndarray, used: str
                         wind=portable_wind(pr.wind), seed=pr.seed, controller=pr.cname, options=opts, note=note)
 
 
-def simulate_many(mission: Mission, controller, cases, _history: bool = False) -> list:
+def simulate_many(mission: Mission | str, controller, cases, _history: bool = False) -> list:
     """Several flights of one controller, the lane kernel's flights in lockstep.
 
     The same flights as ``[simulate(mission, controller, **case) for case in cases]``, bit for bit
@@ -744,8 +748,8 @@ def simulate_many(mission: Mission, controller, cases, _history: bool = False) -
 
     Parameters
     ----------
-    mission : Mission
-        The mission.
+    mission : Mission or str
+        The mission, or a bundled mission name or folder.
     controller : str or GainSchedule
         As :func:`simulate`.
     cases : sequence of mapping
@@ -758,27 +762,22 @@ def simulate_many(mission: Mission, controller, cases, _history: bool = False) -
     list
         Per case a :class:`FlightResult`, or the exception its inputs raised.
     """
+    mission = load_mission(mission) if isinstance(mission, (str, os.PathLike)) else mission
     out: list = [None] * len(cases)
     groups: dict = {}
+    sig = inspect.signature(simulate)
     for i, case in enumerate(cases):
-        case = dict(case)
-        backend = case.pop("backend", "auto")
         try:
-            if backend not in ("auto", "simd"):
-                out[i] = simulate(mission, controller, backend=backend, _history=_history, **case)
-                continue
-            case.pop("rtol", None)  # the scipy peer's tolerances: unused by the compiled kernels
-            case.pop("atol", None)
-            kw = dict(wind=None, delta=None, seed=0, modes=2, dt=None, t_end=None, t0=T_START, noise=1.0,
-                      freeze_t=None, x0=None, limits=None)
-            unknown = set(case) - set(kw)
-            if unknown:
-                raise TypeError(f"simulate() got unexpected keyword arguments: {', '.join(sorted(unknown))}")
-            kw.update(case)
-            pr = _prepare(mission, controller, **kw)
-            kern = lane_kernel(pr.modes, pr.T, pr.n_sub)
-            if kern is None:  # no lane kernel here: one by one (simulate says why for "simd")
-                out[i] = simulate(mission, controller, backend=backend, _history=_history, **case)
+            a = sig.bind(mission, controller, **case)  # simulate's own defaults and argument errors
+            a.apply_defaults()
+            a = a.arguments
+            if a["backend"] not in _BACKENDS:
+                raise ValueError(f"backend must be one of {', '.join(_BACKENDS)}, not {a['backend']!r}")
+            pr = _prepare(mission, controller, *(a[k] for k in ("wind", "delta", "seed", "modes", "dt", "t_end",
+                                                                   "t0", "noise", "freeze_t", "x0", "limits")))
+            kern = lane_kernel(pr.modes, pr.T, pr.n_sub) if a["backend"] in ("auto", "simd") else None
+            if kern is None:  # one by one (the scalar kernel, the VM or the peer; "simd" says why it cannot)
+                out[i] = _finish(mission, pr, *_integrate(pr, a["backend"], a["rtol"], a["atol"]), _history)
                 continue
             groups.setdefault((pr.modes, pr.T, pr.n_sub), []).append((i, pr, kern))
         except Exception as exc:  # noqa: BLE001 - recorded per case
