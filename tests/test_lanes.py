@@ -250,6 +250,71 @@ def test_dispersed_parameters_in_rounds_equal_column_by_column(mission, sched):
         p[:, j] += g["sig"][:, k] * dvec[f]
     assert np.array_equal(su.p, p)
     assert len(g["sig_rounds"]) >= 1 and sum(len(ks) for ks, _ in g["sig_rounds"]) == len(g["sig_param"])
+    for j in range(p.shape[1]):  # the columns and elements the flight reads without forming p
+        assert np.array_equal(su.column(j), p[:, j])
+        assert S._p_value(g, su.dv, j, 777) == p[777, j]
+
+
+def _echo_kernel(tmp_path, isa: str):
+    """The lane driver around a step that outputs its input ``w`` (and keeps the state): what the
+    driver forms for every period, to compare with what the scalar kernel is given."""
+    from vegasim.plant import build_model
+    from vegasim.sim._kernel import _N_LAW
+
+    _need, letter, L, _flags = _lanes._ISAS[isa]
+    npar = build_model(2).np
+    nw = 2 * npar + 2 + 4 + _N_LAW
+    X, w, c = ca.SX.sym("X", 3), ca.SX.sym("w", nw), ca.SX.sym("c", 2)
+    step = ca.Function("echo_step", [X, w, c], [X + c[0], w])
+    src = _lanes.lane_source(step, "echo_step", L, letter)
+    src += _lanes._driver("echo_step", "echo", 3, npar, 4, _N_LAW, nw, 2)
+    (tmp_path / "echo.c").write_text(src)
+    _compile_source(tmp_path, src, isa)
+    return _lanes.LaneKernel(tmp_path / "f.so", "echo", isa), npar
+
+
+@needs_lanes
+@pytest.mark.parametrize("group", ["shared", "mixed"])
+def test_lane_driver_forms_the_scalar_kernels_inputs(tmp_path, mission, sched, group):
+    """Every period's step input formed by the lane driver (p = p0 + sigma delta, the law
+    interpolated in v_ng, wind, noise; the last period again, noiseless, past a flight's end)
+    equals, bit for bit, the rows the scalar kernel is given (:attr:`_Setup.p`, ``.law``).
+    "shared": one grid, every flight dispersed (the vector path); "mixed": a nominal flight, a
+    shorter one and a frozen one beside dispersed ones (the lane-by-lane path)."""
+    isa = _lanes.vector_isa()
+    kern, npar = _echo_kernel(tmp_path, isa)
+    L = kern.lanes
+    rng = np.random.default_rng(4)
+    specs = []
+    for i in range(L):
+        delta = {f: float(rng.uniform(-1, 1)) for f in FLAGS}
+        spec = dict(delta=delta, seed=i, t0=30.0, t_end=42.0, freeze_t=None)
+        if group == "mixed" and i == 0:
+            spec["delta"] = {}
+        if group == "mixed" and i == 1:
+            spec["t_end"] = 37.0
+        if group == "mixed" and i == 2 and L > 2:
+            spec["freeze_t"] = 35.0
+        specs.append(spec)
+    sus = [S._setup(mission, sched, "kourou-strong-10.5km+severe", sp["delta"], sp["seed"], 2, T, sp["t0"],
+                    sp["t_end"], sp["freeze_t"], 1.0, None) for sp in specs]
+    npad = max(len(su.noise) for su in sus) + 7  # padding periods past every flight's end
+    Xs = [np.zeros((npad + 1, 3)) for _ in sus]
+    O = [np.zeros((npad, kern.nout)) for _ in sus]
+    run = kern.bind(Xs, [S._lane_input(su) for su in sus], np.ascontiguousarray(np.ones((2, L))), O)
+    run(0, 5)
+    run(5, npad - 5)  # two calls: the second starts from a fresh input buffer
+    for su, o, x in zip(sus, O, Xs):
+        n = len(su.noise)
+        k = np.minimum(np.arange(npad), n - 1)
+        ref = np.concatenate([su.p[k], su.p[k + 1], su.v_w[k][:, None], su.v_w[k + 1][:, None],
+                              np.where((np.arange(npad) < n)[:, None], su.noise[k], 0.0), su.law[k]], axis=1)
+        assert np.array_equal(o, ref)
+        assert np.array_equal(x[:, 0], np.arange(npad + 1.0))  # the state rows, chunk to chunk
+    if group == "shared":
+        assert all(su.dv is not None and su.grid is sus[0].grid for su in sus)
+    else:
+        assert sus[0].dv is None
 
 
 def test_cached_wind_sampler_equals_a_fresh_sample(mission, sched):

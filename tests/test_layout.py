@@ -120,14 +120,14 @@ def test_old_module_paths_still_import(old):
 def test_an_old_path_sets_names_where_they_live(monkeypatch):
     """``monkeypatch.setattr(vegasim.simulation, ...)`` patches the module that uses the name."""
     import vegasim
-    from vegasim.sim import _flight
+    from vegasim.sim import _setup
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         monkeypatch.setattr(vegasim.simulation, "NOISE_STD", "patched")
-        assert _flight.NOISE_STD == "patched"
+        assert _setup.NOISE_STD == "patched"  # the module whose set-up reads it
     monkeypatch.undo()
-    assert isinstance(_flight.NOISE_STD, type(vegasim.sim.NOISE_STD)) and _flight.NOISE_STD.shape == (4,)
+    assert isinstance(_setup.NOISE_STD, type(vegasim.sim.NOISE_STD)) and _setup.NOISE_STD.shape == (4,)
 
 
 def test_the_top_level_names_stay_functions():

@@ -72,12 +72,13 @@ def _step_run(mission, amp, delta, n_sub=S.N_SUB, periods=40, k0=5):
     beta_c is the step (the launcher feedback contributes 1e-9 psi, negligible)."""
     su = S._setup(mission, pole_placement_schedule(mission), None, delta, 0, 2, T, 50.0, 50.0 + periods * T,
                   50.0, 0.0, None)
-    law = np.zeros_like(su.law)  # Kp = 1e-9, the other gains 0, H1 the identity, no notch, no low-pass
-    law[:, 0] = 1e-9
+    law = np.zeros((1, su.law.shape[1]))  # one row: Kp = 1e-9, the other gains 0, H1 the identity, no
+    law[:, 0] = 1e-9                       # notch, no low-pass, at every period
     law[:, 4:6] = 1.0
     noise = np.zeros_like(su.noise)
     noise[k0:, 0] = amp / 1e-9
-    su = dataclasses.replace(su, law=law, noise=noise)
+    su = dataclasses.replace(su, law_xp=np.zeros(1), law_fp=law, noise=noise)
+    assert np.array_equal(su.law, np.repeat(law, len(su.noise), axis=0))
     X, O, _ = S._run_kernel(su, 2, T, n_sub, "auto", S.DIVERGENCE_LIMITS)
     return su, X[:, 8], X[:, 9], O[:, 6]
 
@@ -277,7 +278,7 @@ def test_full_flight_result(mission, sched):
 
 def test_sensor_noise_levels(mission, sched):
     h = S.simulate(mission, sched, seed=5, t_end=40.0).history
-    for c, s in zip(("psi_e", "psi_dot_e", "z_e", "z_dot_e"), S.NOISE_STD):
+    for c, s in zip(("psi_e", "psi_dot_e", "z_e", "z_dot_e"), vegasim.sim.NOISE_STD):
         d = h[c + "_meas"] - h[c]
         assert d.std() == pytest.approx(s, rel=0.06) and abs(d.mean()) < 0.1 * s
 

@@ -41,7 +41,7 @@ OLD_MODULES: dict[str, tuple[str, ...]] = {
     "loops": ("analysis._loops",),
     "dispersed": ("analysis._dispersed",),
     "robust": ("analysis._robust",),
-    "simulation": ("sim._flight", "sim._kernel", "controller._resolve", "plant._trajectory", "plots._flight"),
+    "simulation": ("sim._flight", "sim._setup", "sim._kernel", "controller._resolve", "plant._trajectory", "plots._flight"),
     "batch": ("sim._batch",),
     "campaign": ("sim._campaign",),
     "flights": ("sim._flights",),

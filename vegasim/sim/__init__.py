@@ -7,7 +7,8 @@ from ._records import (load_runs, CaseRecord, read_records, scan_records, record
                        DONE_STATUSES, STATUSES, METRIC_COLUMNS)
 from ._campaign import (dispersed_cases, iter_dispersed_cases, run_campaign, summarise, compare, INDICATORS,
                         DISTRIBUTIONS, load_meta, campaign_differences, CAMPAIGN_FORMAT, Campaign)
-from ._flight import DIVERGENCE_LIMITS, FlightResult, NOISE_STD, integration_check, portable_wind, simulate, simulate_many
+from ._flight import DIVERGENCE_LIMITS, FlightResult, integration_check, portable_wind, simulate, simulate_many
+from ._setup import NOISE_STD
 from ._flights import FlightSet, nominal_flights, gust_wavelength_sweep
 from ._kernel import CHUNK, N_BUFFER, N_SUB, controller_coefficients, flight_kernel
 from ._lanes import lane_kernel, vector_isa

@@ -21,11 +21,13 @@ Modelling choices (see also :func:`simulate`):
   ``V/V_nom`` (sound speed of the nominal altitude at that time); wind is sampled along the
   nominal ``h(t)`` and the dispersed ``V(t)``.
 * **Parameters** ``p(t) = p0(t) + sigma(t) delta`` on the control grid (the affine map of
-  the model's ``params`` Function, evaluated in numpy; the tests check equality), held inside
+  the model's ``params`` Function, on numbers: formed period by period by the lane kernel's
+  driver, or in numpy for the scalar kernel, with the same operations and bits; the tests check
+  both against the Function), held inside
   each period at the mean of its two end values by the kernel (:mod:`vegasim.sim._kernel`); the
   wind ``v_w`` (sampled at the control instants) varies linearly inside the period.
 * **Sensor noise**: 1-sigma white noise ``0.02 deg, 0.1 deg/s, 0.01 m, 0.001 m/s``
-  (:data:`NOISE_STD`, the ``W_n`` levels of eq. 25) on ``psi_ins, psi_dot_ins, z_ins,
+  (:data:`vegasim.sim.NOISE_STD`, the ``W_n`` levels of eq. 25) on ``psi_ins, psi_dot_ins, z_ins,
   z_dot_ins``, one sample per control period, seeded.
 * **Divergence and numerics.** A run leaving :data:`DIVERGENCE_LIMITS` is ``"diverged"``; a
   run whose RK4 sub-step lies outside the stability region of a stiff part
@@ -48,19 +50,16 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from ..controller import GainSchedule, resolve_controller
+from ..controller import resolve_controller
 from ..mission import FLAGS, Mission, load_mission
-from ..plant import (T_START, actuator_parameters, build_model, check_delta, delay_value, dispersed_mach, schedule,
-                     state_names)
+from ..plant import T_START, actuator_parameters, build_model, check_delta, state_names
 from ._kernel import CHUNK, N_BUFFER, N_SUB, controller_coefficients, flight_kernel
 from ._lanes import lane_kernel
+from ._setup import _Setup, _grid, _interp_rows, _lane_input, _p_column, _p_value, _setup  # noqa: F401 (the tests' names)
 
-__all__ = ["DIVERGENCE_LIMITS", "FlightResult", "NOISE_STD", "integration_check", "portable_wind", "simulate",
+__all__ = ["DIVERGENCE_LIMITS", "FlightResult", "integration_check", "portable_wind", "simulate",
            "simulate_many"]
 
-
-#: 1-sigma sensor noise on psi_ins [rad], psi_dot_ins [rad/s], z_ins [m], z_dot_ins [m/s] (eq. 25 W_n)
-NOISE_STD = np.array([math.radians(0.02), math.radians(0.1), 0.01, 0.001])
 
 
 #: a run is "diverged" when |psi| [rad], |z| [m] or |q_i| exceed these, or a value is not finite
@@ -167,132 +166,6 @@ class FlightResult:
         return plot_flight(self, mission)
 
 
-@dataclass(frozen=True)
-class _Setup:
-    t: np.ndarray          # control instants t_k (n+1 incl. the final one)
-    p: np.ndarray          # (n+1, n_p) physical parameters at t_k
-    v_w: np.ndarray        # (n+1,)
-    noise: np.ndarray      # (n, 4)
-    law: np.ndarray        # (n, 11) the law's gain and filter parameters per period (GAIN_COLUMNS + FILTER_COLUMNS)
-    const: np.ndarray      # (5 + N_BUFFER,)
-    mach: np.ndarray
-    h: np.ndarray
-    V: np.ndarray
-    v_ng: np.ndarray
-    qmax: np.ndarray
-    x0: np.ndarray
-    tau: float
-
-
-def _grid(m: Mission, modes: int, T: float, t0: float, t_end: float, freeze_t: float | None) -> dict:
-    """What :func:`_setup` needs that no flag, wind or seed changes: the control grid, the nominal
-    schedule interpolated on it (``p0``; ``sigma`` as its nonzero columns) and the nominal ``Mach,
-    h, V, acc, v_ng``. Cached on the mission (a campaign's flights share one grid)."""
-    key = ("flight_grid", int(modes), float(T), float(t0), float(t_end), freeze_t)
-    if key in m._cache:
-        return m._cache[key]
-    sch = schedule(m, modes)
-    n = int(round((t_end - t0) / T))
-    if n < 1:
-        raise ValueError(f"t_end = {t_end} must exceed t0 = {t0} by at least one control period")
-    t = t0 + T * np.arange(n + 1)
-    tp = np.full_like(t, freeze_t) if freeze_t is not None else t
-    if tp[0] < sch.t[0] or tp[-1] > sch.t[-1] + 1e-9:
-        raise ValueError(f"flight [{tp[0]:g}, {tp[-1]:g}] s outside the ascent [{sch.t[0]:g}, {sch.t[-1]:g}] s")
-    i0 = np.clip(np.searchsorted(sch.t, tp, side="right") - 1, 0, len(sch.t) - 2)
-    wgt = ((tp - sch.t[i0]) / (sch.t[i0 + 1] - sch.t[i0]))[:, None]
-
-    def interp(arr):  # linear interpolation of the rows of a schedule table at tp
-        return (1.0 - wgt) * arr[i0] + wgt * arr[i0 + 1]
-
-    p0 = interp(sch.p0)
-    # p = p0 + sigma delta (the model's ``params``; affine, so it commutes with the interpolation):
-    # sigma is sparse (each flag moves a few parameters), kept as its nonzero (parameter, flag) columns
-    nz = [(j, f) for j in range(sch.sigma.shape[1]) for f in range(sch.sigma.shape[2])
-          if np.any(sch.sigma[:, j, f] != 0.0)]
-    sig = np.stack([interp(sch.sigma[:, j, f][:, None])[:, 0] for j, f in nz], axis=1) if nz else np.zeros((n + 1, 0))
-    iv, ia = sch.names.index("V"), sch.names.index("acc")
-    mach, h, V, acc0, v_ng = interp(np.stack([sch.mach, sch.h, sch.p0[:, iv], sch.p0[:, ia], sch.v_ng], axis=1)).T
-    # p += sig[:, k] * delta[flag_k] for every nonzero column k, in rounds: round r holds the r-th
-    # column of each parameter (distinct parameters: one fancy-indexed update per round; per
-    # parameter the flags still add in column order)
-    occurrence = [sum(1 for q in nz[:k] if q[0] == j) for k, (j, _f) in enumerate(nz)]
-    rounds = [[k for k in range(len(nz)) if occurrence[k] == r] for r in range(max(occurrence, default=-1) + 1)]
-    out = {"t": t, "n": n, "p0": p0, "sig": sig, "sig_param": np.array([j for j, _ in nz], dtype=int),
-           "sig_flag": np.array([f for _, f in nz], dtype=int),
-           "sig_rounds": [(np.array(r), np.array([nz[k][0] for k in r])) for r in rounds],
-           "mach": mach, "h": h, "V": V, "acc": acc0, "v_ng": v_ng, "iv": iv, "ia": ia, "nx": build_model(modes).nx,
-           "key": key}
-    m._cache[key] = out
-    return out
-
-
-def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
-    """``np.interp(x, xp, fp[:, j])`` for every column ``j`` at once (the same formula: the
-    segment's slope times ``x - xp[i]`` plus ``fp[i]``, held at the end values outside ``xp``)."""
-    if len(xp) == 1:
-        return np.repeat(fp[:1], len(x), axis=0)
-    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, len(xp) - 2)
-    slope = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])[:, None]
-    rows = slope[i] * (x - xp[i])[:, None] + fp[i]
-    rows[x <= xp[0]] = fp[0]
-    rows[x >= xp[-1]] = fp[-1]
-    return rows
-
-
-def _wind_sampler(m: Mission, wind, g: dict):
-    """The wind spec along the nominal altitude of the grid ``g`` (:meth:`Wind.sampler`), cached on
-    the mission for a spec given by name or number (a campaign's flights share it); a spec naming a
-    file or an object is sampled afresh (the file may change)."""
-    from ..environment.wind import make_wind
-
-    cacheable = wind is None or isinstance(wind, (int, float)) or (
-        isinstance(wind, str) and not wind.strip().lower().startswith("csv:") and ".csv" not in wind.lower())
-    if not cacheable:
-        return make_wind(wind).sampler(g["t"], g["h"])
-    key = ("wind_sampler", g["key"], wind)
-    smp = m._cache.get(key)
-    if smp is None:
-        smp = m._cache[key] = make_wind(wind).sampler(g["t"], g["h"])
-    return smp
-
-
-def _setup(m: Mission, sched: GainSchedule, wind, delta: dict, seed, modes: int, T: float,
-           t0: float, t_end: float, freeze_t: float | None, noise: float, x0) -> _Setup:
-    g = _grid(m, modes, T, t0, t_end, freeze_t)
-    n, t, h = g["n"], g["t"], g["h"]
-    dvec = np.array([delta.get(f, 0.0) for f in FLAGS])
-    p = g["p0"].copy()
-    if np.any(dvec):  # elementwise (no BLAS call, whose threads only compete for a campaign's cores)
-        contrib = g["sig"] * dvec[g["sig_flag"]]
-        for ks, js in g["sig_rounds"]:
-            p[:, js] += contrib[:, ks]
-    iv, ia = g["iv"], g["ia"]
-    mach = dispersed_mach(g["mach"], p[:, iv], g["V"])
-    V = p[:, iv]
-    v_ng = g["v_ng"]
-    if freeze_t is None:  # dispersed v_ng: the nominal plus the integral of the acceleration change
-        dacc = p[:, ia] - g["acc"]
-        v_ng = v_ng + np.concatenate([[0.0], np.cumsum(0.5 * (dacc[1:] + dacc[:-1]) * T)])
-    ss, ww = np.random.SeedSequence(seed).spawn(2)
-    vw = _wind_sampler(m, wind, g).sample(V, np.random.default_rng(ww))
-    nz = noise * NOISE_STD * np.random.default_rng(ss).standard_normal((n, 4))
-    law = _interp_rows(v_ng[:n], np.asarray(sched.v_ng, dtype=float), sched.table())  # discretised by the kernel
-    tau = delay_value(m, delta)
-    nd = int(math.floor(tau / T + 1e-12))
-    if not 0 <= nd < N_BUFFER:
-        raise ValueError(f"delay {tau} s outside [0, {N_BUFFER * T}) s supported by the buffer")
-    tau_f = tau - nd * T
-    wn, zeta = actuator_parameters(m, delta)
-    sel = np.zeros(N_BUFFER)
-    sel[nd] = 1.0
-    const = np.concatenate([[tau_f, wn, zeta, m.value("tvc", "max_deflection"), m.value("tvc", "max_rate")], sel])
-    X0 = np.zeros(g["nx"]) if x0 is None else np.asarray(x0, dtype=float).ravel()
-    if X0.shape != (g["nx"],):
-        raise ValueError(f"x0 must have {g['nx']} elements ({', '.join(state_names(modes))})")
-    return _Setup(t, p, vw, nz, law, const, mach, h, V, v_ng, m.qalpha_max(mach), X0, tau)
-
-
 def _run_kernel(su: _Setup, modes: int, T: float, n_sub: int, backend: str, limits):
     kern, used = flight_kernel(modes, T, n_sub, backend)
     nx = 4 + 2 * modes
@@ -330,6 +203,11 @@ def _run_kernel(su: _Setup, modes: int, T: float, n_sub: int, backend: str, limi
 
 
 def _diverged_index(x: np.ndarray, modes: int, limits) -> int | None:
+    # most flights stay inside: four reductions say so (each bound as the row test's "not bad")
+    if (math.isfinite(x.sum()) and np.abs(x[:, 2]).max(initial=0.0) <= limits["psi"]
+            and np.abs(x[:, 0]).max(initial=0.0) <= limits["z"]
+            and (not modes or np.abs(x[:, 4:4 + modes]).max(initial=0.0) <= limits["q"])):
+        return None
     bad = ~np.all(np.isfinite(x), axis=1)
     bad |= np.abs(x[:, 2]) > limits["psi"]
     bad |= np.abs(x[:, 0]) > limits["z"]
@@ -399,10 +277,14 @@ def _run_scipy(su: _Setup, modes: int, T: float, rtol: float, atol: float, limit
 def _metrics(hist: Mapping[str, np.ndarray], m: Mission, diverged: bool) -> dict:
     """Metrics from history columns (arrays); see :class:`FlightResult`."""
     out = {}
-    for c in ("Qalpha", "beta", "psi_e", "z", "z_dot"):
-        v = np.asarray(hist[c])
-        out[f"{c}_inf"] = float(np.max(np.abs(v))) if v.size else math.nan
-        out[f"{c}_rms"] = float(np.sqrt(np.mean(v**2))) if v.size else math.nan
+    cols = ("Qalpha", "beta", "psi_e", "z", "z_dot")
+    A = np.stack([np.asarray(hist[c], dtype=float) for c in cols])  # C-contiguous rows: each row's
+    if A.shape[1]:  # mean is the pairwise sum of a 1-D array's (the same bits)
+        inf, rms = np.abs(A).max(axis=1), np.sqrt(np.mean(A**2, axis=1))
+    else:
+        inf = rms = np.full(len(cols), math.nan)
+    for c, a, b in zip(cols, inf, rms):
+        out[f"{c}_inf"], out[f"{c}_rms"] = float(a), float(b)
     env = np.asarray(hist["qalpha_max"])
     qa = np.abs(np.asarray(hist["Qalpha"]))
     out["qalpha_margin"] = float(np.min((env - qa) / env)) if env.size else math.nan
@@ -499,14 +381,19 @@ def integration_check(m: Mission, delta: Mapping[str, float], modes: int, h: flo
         inside the region (a check of the linear parts at their stiffest, not a proof for the
         nonlinear flight).
     """
-    wn, zeta = actuator_parameters(m, delta)
-    parts = [("TVC actuator", wn, zeta)]
+    parts = []
     if p is not None and names is not None:
         for i in range(1, modes + 1):
             w, z = p[:, names.index(f"omega_{i}")], p[:, names.index(f"zeta_{i}")]
             k = int(np.argmax(w))
             parts.append((f"bending mode {i}", float(w[k]), float(z[k])))
-    for what, w, z in parts:
+    return _integration_note(m, delta, h, parts)
+
+
+def _integration_note(m: Mission, delta: Mapping[str, float], h: float, parts: list) -> str:
+    """:func:`integration_check` of the actuator and the given ``(what, omega, zeta)`` parts."""
+    wn, zeta = actuator_parameters(m, delta)
+    for what, w, z in [("TVC actuator", wn, zeta)] + list(parts):
         disc = complex(z * z - 1.0) ** 0.5  # the poles of s^2 + 2 z w s + w^2 in closed form
         lam = np.array([w * (-z + disc), w * (-z - disc)], dtype=complex)
         g = _rk4_gain(h * lam)
@@ -639,15 +526,24 @@ class _Prepared:
     x0: Any
 
 
-def _prepare(m: Mission, controller, wind, delta, seed, modes: int, dt, t_end, t0, noise, freeze_t, x0,
-             limits) -> _Prepared:
-    d = check_delta(delta)
+def _law_of(m: Mission, controller) -> tuple:
+    """``(schedule, name, v_ng breakpoints, table)`` of a controller (what :func:`_setup` reads of it)."""
     sched, cname = resolve_controller(m, controller)
+    xp, fp = np.array(sched.v_ng, dtype=float), np.array(sched.table(), dtype=float)
+    xp.flags.writeable = fp.flags.writeable = False  # shared by the flights
+    return sched, cname, xp, fp
+
+
+def _prepare(m: Mission, controller, wind, delta, seed, modes: int, dt, t_end, t0, noise, freeze_t, x0,
+             limits, law: tuple | None = None) -> _Prepared:
+    """A flight's set-up; ``law``: :func:`_law_of` the controller, when the caller has it."""
+    d = check_delta(delta)
+    _sched, cname, law_xp, law_fp = _law_of(m, controller) if law is None else law
     T = 1.0 / m.value("controller", "rate")
     n_sub = N_SUB if dt is None else max(1, int(math.ceil(T / dt - 1e-9)))
     t_end = m.burn_time if t_end is None else float(t_end)
     lim = dict(DIVERGENCE_LIMITS, **(limits or {}))
-    su = _setup(m, sched, wind, d, seed, modes, T, float(t0), t_end, freeze_t, float(noise), x0)
+    su = _setup(m, (law_xp, law_fp), wind, d, seed, modes, T, float(t0), t_end, freeze_t, float(noise), x0)
     return _Prepared(su, d, cname, T, n_sub, int(modes), float(t0), t_end, lim, wind, seed, float(noise), freeze_t, x0)
 
 
@@ -665,22 +561,20 @@ def _run_lane_group(kern, grp: list, limits: list) -> list:
     ns = [len(su.t) - 1 for su in grp]
     nchunk = -(-max(ns) // CHUNK)
     npad = nchunk * CHUNK
-    f64 = np.ascontiguousarray
-    P = [f64(su.p, dtype=float) for su in grp]
-    VW = [f64(su.v_w, dtype=float) for su in grp]
-    NZ = [f64(su.noise, dtype=float) for su in grp]
-    LAW = [f64(su.law, dtype=float) for su in grp]
+    inputs = [_lane_input(su) for su in grp]
     C = np.stack([su.const for su in grp], axis=1)
-    Xs = [np.zeros((npad + 1, kern.nX)) for _ in grp]  # row k = state at t_k
-    O = [np.full((npad, kern.nout), np.nan) for _ in grp]
+    # row k = state at t_k (row 0 the initial state, the rest written by the kernel); outputs
+    # row k of period k: only the rows the kernel wrote are returned
+    Xs = [np.empty((npad + 1, kern.nX)) for _ in grp]
+    O = [np.empty((npad, kern.nout)) for _ in grp]
     for x, su in zip(Xs, grp):
+        x[0] = 0.0
         x[0, :len(su.x0)] = su.x0
     # a group that is not full: its first flight again in the free lanes (the same arrays, read and
     # written with the same values, so the flight's bits do not depend on the lane count)
     pad = L - nreal
-    lanes = [a + [a[0]] * pad for a in (Xs, P, VW, NZ, LAW, O)]
     C = np.ascontiguousarray(np.concatenate([C, np.repeat(C[:, :1], pad, axis=1)], axis=1))
-    run = kern.bind(*lanes[:5], C, lanes[5])
+    run = kern.bind(Xs + Xs[:1] * pad, inputs + inputs[:1] * pad, C, O + O[:1] * pad)
     done, active = [0] * nreal, [True] * nreal
     for i in range(nchunk):
         run(i * CHUNK, CHUNK)
@@ -702,22 +596,18 @@ def _finish(m: Mission, pr: _Prepared, Xs: np.ndarray, Os: np.ndarray, used: str
     su, modes, lim, T, n_sub = pr.su, pr.modes, pr.lim, pr.T, pr.n_sub
     nx = 4 + 2 * modes
     nrow = len(Xs)
-    hist = {"t": su.t[:nrow], "mach": su.mach[:nrow], "h": su.h[:nrow], "V": su.V[:nrow],
-            "v_ng": su.v_ng[:nrow], "Q": su.p[:nrow, schedule(m, modes).names.index("Q")],
-            "alpha": Os[:, 5], "Qalpha": Os[:, 0], "qalpha_max": su.qmax[:nrow],
-            "beta": Xs[:, nx], "beta_dot": Xs[:, nx + 1], "beta_c": Os[:, 6], "beta_u": Os[:, 7]}
-    for i, name in enumerate(state_names(modes)):
-        hist[name] = Xs[:, i]
-    for i, name in enumerate(("psi_e", "psi_dot_e", "z_e", "z_dot_e")):
-        hist[name] = Os[:, 1 + i]
-        hist[name + "_meas"] = Os[:, 8 + i]
-    hist["v_w"] = su.v_w[:nrow]
+    names = su.grid["names"]
     j = _diverged_index(Xs[:, :nx], modes, lim)
     status, keep, t_fin, note = "ok", nrow, float(su.t[-1]), ""
     # a sub-step outside the RK4 stability region of a stiff part invalidates the flight even when
     # the actuator limits keep the states bounded: "numerical", diverged or not
     if used != "scipy":
-        note = integration_check(m, pr.d, modes, T / n_sub, su.p, schedule(m, modes).names)
+        parts = []  # each bending mode at its stiffest along the flight (integration_check's reading of p)
+        for i in range(1, modes + 1):
+            w = su.column(names.index(f"omega_{i}"))
+            k = int(np.argmax(w))
+            parts.append((f"bending mode {i}", float(w[k]), _p_value(su.grid, su.dv, names.index(f"zeta_{i}"), k)))
+        note = _integration_note(m, pr.d, T / n_sub, parts)
     if j is not None or nrow < len(su.t) - 1:
         status = "diverged"
         j = nrow - 1 if j is None else j
@@ -729,8 +619,20 @@ def _finish(m: Mission, pr: _Prepared, Xs: np.ndarray, Os: np.ndarray, used: str
     if note:
         status = "numerical"
     n_m = keep if status == "ok" else max(keep - 1, 1)  # metrics without the first bad sample
-    metrics = _metrics({k: v[:n_m] for k, v in hist.items()}, m, status != "ok")
-    df = pd.DataFrame({k: v[:keep] for k, v in hist.items()}) if _history else None
+    metrics = _metrics({"Qalpha": Os[:n_m, 0], "beta": Xs[:n_m, nx], "psi_e": Os[:n_m, 1], "z": Xs[:n_m, 0],
+                        "z_dot": Xs[:n_m, 1], "qalpha_max": su.qmax[:n_m]}, m, status != "ok")
+    df = None
+    if _history:
+        hist = {"t": su.t, "mach": su.mach, "h": su.h, "V": su.V, "v_ng": su.v_ng, "Q": su.column(names.index("Q")),
+                "alpha": Os[:, 5], "Qalpha": Os[:, 0], "qalpha_max": su.qmax,
+                "beta": Xs[:, nx], "beta_dot": Xs[:, nx + 1], "beta_c": Os[:, 6], "beta_u": Os[:, 7]}
+        for i, name in enumerate(state_names(modes)):
+            hist[name] = Xs[:, i]
+        for i, name in enumerate(("psi_e", "psi_dot_e", "z_e", "z_dot_e")):
+            hist[name] = Os[:, 1 + i]
+            hist[name + "_meas"] = Os[:, 8 + i]
+        hist["v_w"] = su.v_w
+        df = pd.DataFrame({k: v[:keep] for k, v in hist.items()})
     opts = {"modes": modes, "dt": T / n_sub, "n_sub": n_sub, "t0": pr.t0, "t_end": pr.t_end, "backend": used,
             "noise": pr.noise, "freeze_t": pr.freeze_t, "tau": su.tau, "mission": m.name,
             "x0": None if pr.x0 is None else [float(v) for v in np.ravel(pr.x0)], "limits": lim}
@@ -766,6 +668,10 @@ def simulate_many(mission: Mission | str, controller, cases, _history: bool = Fa
     out: list = [None] * len(cases)
     groups: dict = {}
     sig = inspect.signature(simulate)
+    try:  # the controller's law once for all cases (an error: each case's, from _prepare)
+        law = _law_of(mission, controller)
+    except Exception:  # noqa: BLE001
+        law = None
     for i, case in enumerate(cases):
         try:
             a = sig.bind(mission, controller, **case)  # simulate's own defaults and argument errors
@@ -774,7 +680,8 @@ def simulate_many(mission: Mission | str, controller, cases, _history: bool = Fa
             if a["backend"] not in _BACKENDS:
                 raise ValueError(f"backend must be one of {', '.join(_BACKENDS)}, not {a['backend']!r}")
             pr = _prepare(mission, controller, *(a[k] for k in ("wind", "delta", "seed", "modes", "dt", "t_end",
-                                                                   "t0", "noise", "freeze_t", "x0", "limits")))
+                                                                   "t0", "noise", "freeze_t", "x0", "limits")),
+                          law=law)
             kern = lane_kernel(pr.modes, pr.T, pr.n_sub) if a["backend"] in ("auto", "simd") else None
             if kern is None:  # one by one (the scalar kernel, the VM or the peer; "simd" says why it cannot)
                 out[i] = _finish(mission, pr, *_integrate(pr, a["backend"], a["rtol"], a["atol"]), _history)

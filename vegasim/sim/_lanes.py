@@ -18,6 +18,14 @@ own code generation: comparisons and logic give 0/1, ``if_else_zero(c, x)`` is a
 a zero result). An operation outside that list makes the generator raise, and the flights fall back
 to the scalar kernel.
 
+Inputs. The driver around the step (:func:`_driver`) forms each period's step input from the
+flight's parts rather than from per-flight tables: the dispersed parameters ``p0 + sigma delta``
+from the control grid's nominal rows and sigma columns (shared by a campaign's flights: in vector
+operations when a group shares its grid) and the flight's flags, the law's rows by interpolating
+the schedule's table in the flight's ``v_ng``, with the operations (and so the bits) of the numpy
+set-up the scalar kernel is given (tests/test_lanes.py compares them period by period). It forms
+period k+1's input before running period k, so the step never loads what was just stored.
+
 Determinism. A lane's result depends only on its own inputs: vector arithmetic and libmvec work
 lane by lane with the same code for every lane. A group that is not full is padded with copies of
 its first flight. So a flight gives the same bits whichever group, lane or worker count it runs
@@ -40,6 +48,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -47,7 +56,7 @@ import numpy as np
 from ._cache import cached_library, store_library
 from .._io import source_digest
 
-__all__ = ["LaneKernel", "lane_kernel", "lane_source", "vector_isa"]
+__all__ = ["LaneInput", "LaneKernel", "lane_kernel", "lane_source", "vector_isa"]
 
 
 #: compiler flags of the lane kernel besides the ISA's (no FMA contraction: the same bits with or
@@ -214,39 +223,113 @@ static inline void {name}({", ".join(args)}) {{
 def _driver(step_name: str, name: str, nX: int, npar: int, n_noise: int, n_law: int, nout: int, nc: int) -> str:
     """The chunk loop over each flight's own arrays (row-major, one row per control instant).
 
-    Per lane ``l``: ``Xs[l]`` ``(npad+1, nX)`` (row k = state at t_k; row k0 read, rows
-    k0+1 .. k0+nper written), ``P[l]`` ``(n+1, npar)`` parameters, ``VW[l]`` ``(n+1,)`` wind,
-    ``NZ[l]`` ``(n, n_noise)`` sensor noise, ``LAW[l]`` ``(n, n_law)`` the law's parameters, ``N[l] = n``
-    and ``O[l]`` ``(npad, nout)``; ``C`` ``(nc, L)`` interleaved. Period k's step input is
-    ``[p_k, p_k+1, v_w,k, v_w,k+1, noise_k, law_k]`` (the scalar kernel's ``w``); past the flight's
-    end (``k >= n``) the last period again without noise (as the scalar kernel's padding). The rows
-    are gathered into the step's interleaved layout and its outputs scattered back: a few hundred
-    moves per period against the step's thousands of vector operations.
+    Per lane a :class:`_Lane` record (the C ``lane_t``): the state rows ``xs`` ``(npad+1, nX)``
+    (row k = state at t_k; row k0 read, rows k0+1 .. k0+nper written) and outputs ``o``
+    ``(npad, nout)``; the grid's nominal parameters ``p0`` ``(n+1, npar)`` and sigma columns
+    ``sig`` ``(n+1, nnz)`` with their parameter ``sp`` and flag value ``dv`` (``nnz = 0``: no
+    flag set); the wind ``vw`` ``(n+1,)``, sensor noise ``nz`` ``(n, n_noise)``, the dispersed
+    ``vng`` ``(n+1,)`` and the law's table (``xp`` ``(nk,)``, rows ``fp`` ``(nk, n_law)``,
+    segment slopes ``slope`` ``(nk-1, n_law)``); ``C`` ``(nc, L)`` interleaved.
+
+    Period k's step input is the scalar kernel's ``w``, ``[p_k, p_k+1, v_w,k, v_w,k+1, noise_k,
+    law_k]``, formed here with the operations of :class:`vegasim.sim._flight._Setup`'s ``p``
+    (``p0`` plus each sigma column times its flag, in column order) and ``law`` (its
+    ``_interp_rows``: the segment ``i`` of ``searchsorted(xp, v, "right") - 1`` clipped to
+    ``[0, nk-2]``, ``slope_i (v - xp_i) + fp_i``, the end rows outside ``xp``), so a lane's
+    numbers are the same bits as the scalar kernel's inputs. Past the flight's end (``k >= n``)
+    the last period again without noise (as the scalar kernel's padding). A few hundred moves per
+    period against the step's thousands of vector operations.
     """
     nw = 2 * npar + 2 + n_noise + n_law
     return f"""
-int {name}(int k0, int nper, double* const* Xs, const double* const* P, const double* const* VW,
-           const double* const* NZ, const double* const* LAW, const int* N, const double* C, double* const* O) {{
-  double x[2][{nX}*L], w[{nw}*L], o[{nout}*L];
-  int cur = 0;
-  for (int l = 0; l < L; l++)
-    for (int j = 0; j < {nX}; j++) x[0][j*L + l] = Xs[l][(long)k0*{nX} + j];
-  for (int k = k0; k < k0 + nper; k++) {{
-    for (int l = 0; l < L; l++) {{
-      const int pad = k >= N[l];
-      const long kk = pad ? N[l] - 1 : k;
-      const double* pa = P[l] + kk*{npar};
-      for (int j = 0; j < {npar}; j++) {{ w[j*L + l] = pa[j]; w[({npar} + j)*L + l] = pa[{npar} + j]; }}
-      w[{2 * npar}*L + l] = VW[l][kk];
-      w[{2 * npar + 1}*L + l] = VW[l][kk + 1];
-      for (int j = 0; j < {n_noise}; j++) w[({2 * npar + 2} + j)*L + l] = pad ? 0.0 : NZ[l][kk*{n_noise} + j];
-      for (int j = 0; j < {n_law}; j++) w[({2 * npar + 2 + n_noise} + j)*L + l] = LAW[l][kk*{n_law} + j];
+typedef struct {{
+  const double *p0, *sig, *dv; const int* sp; long nnz;
+  const double *vw, *nz, *vng, *xp, *fp, *slope; long nk, n;
+  double *xs, *o;
+}} lane_t;
+
+static inline void lane_params(const lane_t* a, long row, double* wp) {{  /* wp[j*L] = p_j(row) */
+  const double* p0 = a->p0 + row*{npar};
+  for (int j = 0; j < {npar}; j++) wp[j*L] = p0[j];
+  const double* sg = a->sig + row*a->nnz;
+  for (long c = 0; c < a->nnz; c++) wp[a->sp[c]*L] += sg[c]*a->dv[c];
+}}
+
+static inline void lane_law(const lane_t* a, double v, double* wl) {{  /* wl[j*L] = law_j(v) */
+  const long nk = a->nk;
+  if (nk == 1) {{ for (int j = 0; j < {n_law}; j++) wl[j*L] = a->fp[j]; return; }}
+  if (v >= a->xp[nk - 1]) {{ for (int j = 0; j < {n_law}; j++) wl[j*L] = a->fp[(nk - 1)*{n_law} + j]; return; }}
+  if (v <= a->xp[0]) {{ for (int j = 0; j < {n_law}; j++) wl[j*L] = a->fp[j]; return; }}
+  long lo = 0, hi = nk;  /* lo = the number of breakpoints <= v */
+  while (lo < hi) {{ const long mid = (lo + hi) / 2; if (a->xp[mid] <= v) lo = mid + 1; else hi = mid; }}
+  long i = lo - 1;
+  if (i < 0) i = 0;
+  if (i > nk - 2) i = nk - 2;
+  const double dx = v - a->xp[i];
+  for (int j = 0; j < {n_law}; j++) wl[j*L] = a->slope[i*{n_law} + j]*dx + a->fp[i*{n_law} + j];
+}}
+
+static void gather(const lane_t* lanes, const V* dv, int k, double* w, const double* prev) {{
+  /* period k's step input; prev: period k-1's, or 0 */
+  const int shared = dv != 0;
+  if (shared) {{  /* the lanes share p0, sig and sp, each with its flags (dv): p in vector operations */
+    const lane_t* a = lanes;
+    const long nnz = a->nnz;
+    int r0 = 0;
+    if (prev && k < a->n) {{  /* p at t_k is period k-1's end value */
+      memcpy(w, prev + {npar}*L, sizeof(double)*{npar}*L);
+      r0 = 1;
     }}
-    {step_name}(x[cur], w, C, x[1 - cur], o);
+    for (int r = r0; r < 2; r++) {{
+      const long row = (k >= a->n ? a->n - 1 : k) + r;
+      const double* p0 = a->p0 + row*{npar};
+      const double* sg = a->sig + row*nnz;
+      V p[{npar}];
+      for (int j = 0; j < {npar}; j++) p[j] = ZERO + p0[j];
+      for (long c = 0; c < nnz; c++) p[a->sp[c]] += (ZERO + sg[c])*dv[c];
+      for (int j = 0; j < {npar}; j++) STORE(w + (r*{npar} + j)*L, p[j]);
+    }}
+  }}
+  for (int l = 0; l < L; l++) {{
+    const lane_t* a = lanes + l;
+    const int pad = k >= a->n;
+    const long kk = pad ? a->n - 1 : k;
+    if (!shared) {{
+      lane_params(a, kk, w + l);
+      lane_params(a, kk + 1, w + {npar}*L + l);
+    }}
+    w[{2 * npar}*L + l] = a->vw[kk];
+    w[{2 * npar + 1}*L + l] = a->vw[kk + 1];
+    for (int j = 0; j < {n_noise}; j++) w[({2 * npar + 2} + j)*L + l] = pad ? 0.0 : a->nz[kk*{n_noise} + j];
+    lane_law(a, a->vng[kk], w + {2 * npar + 2 + n_noise}*L + l);
+  }}
+}}
+
+int {name}(int k0, int nper, const lane_t* lanes, const double* C) {{
+  double x[2][{nX}*L], w[2][{nw}*L], o[{nout}*L];
+  int cur = 0, wc = 0;
+  /* the vector path when every lane has the first lane's grid (p0, sig, sp) and flags */
+  int shared = lanes[0].nnz > 0;
+  for (int l = 1; l < L; l++)
+    shared &= lanes[l].p0 == lanes[0].p0 && lanes[l].sig == lanes[0].sig && lanes[l].sp == lanes[0].sp
+              && lanes[l].nnz == lanes[0].nnz && lanes[l].n == lanes[0].n;
+  const long nnz = lanes[0].nnz;
+  V dvv[nnz > 0 ? nnz : 1];
+  for (long c = 0; c < nnz; c++)
+    for (int l = 0; l < L; l++) dvv[c][l] = lanes[l].dv[c];
+  const V* dv = shared ? dvv : 0;
+  for (int l = 0; l < L; l++)
+    for (int j = 0; j < {nX}; j++) x[0][j*L + l] = lanes[l].xs[(long)k0*{nX} + j];
+  gather(lanes, dv, k0, w[0], 0);
+  for (int k = k0; k < k0 + nper; k++) {{
+    /* the next period's input first: its scalar stores are long retired when the step loads them */
+    if (k + 1 < k0 + nper) gather(lanes, dv, k + 1, w[1 - wc], w[wc]);
+    {step_name}(x[cur], w[wc], C, x[1 - cur], o);
     cur = 1 - cur;
+    wc = 1 - wc;
     for (int l = 0; l < L; l++) {{
-      for (int j = 0; j < {nX}; j++) Xs[l][(long)(k + 1)*{nX} + j] = x[cur][j*L + l];
-      for (int j = 0; j < {nout}; j++) O[l][(long)k*{nout} + j] = o[j*L + l];
+      for (int j = 0; j < {nX}; j++) lanes[l].xs[(long)(k + 1)*{nX} + j] = x[cur][j*L + l];
+      for (int j = 0; j < {nout}; j++) lanes[l].o[(long)k*{nout} + j] = o[j*L + l];
     }}
   }}
   return 0;
@@ -254,6 +337,52 @@ int {name}(int k0, int nper, double* const* Xs, const double* const* P, const do
 int {name}_lanes(void) {{ return L; }}
 void {name}_dims(int* d) {{ d[0] = {nX}; d[1] = {npar}; d[2] = {n_noise}; d[3] = {n_law}; d[4] = {nout}; d[5] = {nc}; }}
 """
+
+
+class _Lane(ctypes.Structure):
+    """One lane's inputs and outputs (the driver's ``lane_t``): pointers into numpy arrays."""
+
+    _fields_ = [("p0", ctypes.c_void_p), ("sig", ctypes.c_void_p), ("dv", ctypes.c_void_p),
+                ("sp", ctypes.c_void_p), ("nnz", ctypes.c_long),
+                ("vw", ctypes.c_void_p), ("nz", ctypes.c_void_p), ("vng", ctypes.c_void_p),
+                ("xp", ctypes.c_void_p), ("fp", ctypes.c_void_p), ("slope", ctypes.c_void_p),
+                ("nk", ctypes.c_long), ("n", ctypes.c_long), ("xs", ctypes.c_void_p), ("o", ctypes.c_void_p)]
+
+
+@dataclass(frozen=True)
+class LaneInput:
+    """One flight's inputs to the lane kernel (see :func:`_driver`); float64 C-contiguous arrays.
+
+    Attributes
+    ----------
+    p0 : numpy.ndarray
+        ``(n+1, npar)`` nominal parameters at the control instants.
+    sig : numpy.ndarray
+        ``(n+1, nnz)`` the nonzero sigma columns.
+    sig_param : numpy.ndarray
+        ``(nnz,)`` the parameter of each sigma column (``numpy.intc``).
+    dv : numpy.ndarray or None
+        ``(nnz,)`` each column's flag value; None when no flag is set (``p = p0``).
+    v_w : numpy.ndarray
+        ``(n+1,)`` wind [m/s].
+    noise : numpy.ndarray
+        ``(n, n_noise)`` sensor noise.
+    v_ng : numpy.ndarray
+        ``(>= n,)`` the velocity the law is scheduled on [m/s].
+    law_xp, law_fp, law_slope : numpy.ndarray
+        The law's breakpoints ``(nk,)``, rows ``(nk, n_law)`` and segment slopes ``(nk-1, n_law)``.
+    """
+
+    p0: np.ndarray
+    sig: np.ndarray
+    sig_param: np.ndarray
+    dv: np.ndarray | None
+    v_w: np.ndarray
+    noise: np.ndarray
+    v_ng: np.ndarray
+    law_xp: np.ndarray
+    law_fp: np.ndarray
+    law_slope: np.ndarray
 
 
 class LaneKernel:
@@ -270,7 +399,7 @@ class LaneKernel:
     def __init__(self, so: pathlib.Path, name: str, isa: str):
         self.lib = ctypes.CDLL(str(so))
         self.f = getattr(self.lib, name)
-        self.f.argtypes = [ctypes.c_int, ctypes.c_int] + [ctypes.c_void_p] * 8
+        self.f.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
         self.f.restype = ctypes.c_int
         self.lanes = int(getattr(self.lib, name + "_lanes")())
         dims = (ctypes.c_int * 6)()
@@ -278,41 +407,63 @@ class LaneKernel:
         self.isa = isa
         self.nX, self.npar, self.n_noise, self.n_law, self.nout, self.nc = (int(v) for v in dims)
 
-    def bind(self, Xs: list, P: list, VW: list, NZ: list, LAW: list, C: np.ndarray, O: list):
+    def bind(self, Xs: list, inputs: list, C: np.ndarray, O: list):
         """Check a group's arrays once and return ``run(k0, nper)``, which integrates periods
         ``k0 .. k0+nper-1`` of every lane in place.
 
-        One C-contiguous float64 array per lane in each list: ``Xs`` ``(npad+1, nX)`` (row k =
-        state at t_k; row k0 is read, rows k0+1 .. k0+nper written), ``P`` ``(n+1, npar)``,
-        ``VW`` ``(n+1,)``, ``NZ`` ``(n, n_noise)``, ``LAW`` ``(n, n_law)``, ``O`` ``(npad, nout)``;
-        ``C`` ``(nc, lanes)`` C-contiguous (lane index fastest). Periods past a flight's ``n``
-        repeat its last one without noise. The arrays must stay alive while ``run`` is used.
+        Per lane: ``Xs`` ``(npad+1, nX)`` (row k = state at t_k; row k0 is read, rows
+        k0+1 .. k0+nper written), a :class:`LaneInput` and ``O`` ``(npad, nout)``; ``C``
+        ``(nc, lanes)`` C-contiguous (lane index fastest). Periods past a flight's ``n`` repeat
+        its last one without noise. The arrays must stay alive while ``run`` is used.
         """
         L = self.lanes
-        ns = [len(c) for c in LAW]
-        checks = ((Xs, self.nX, None), (P, self.npar, 1), (NZ, self.n_noise, 0), (LAW, self.n_law, 0),
-                  (O, self.nout, None))
-        for arrs, width, extra in checks:
-            if len(arrs) != L or any(a.dtype != np.float64 or not a.flags.c_contiguous or a.ndim != 2
-                                     or a.shape[1] != width for a in arrs):
-                raise ValueError(f"lane kernel: expects {L} C-contiguous float64 arrays of width {width}")
-            if extra is not None and any(len(a) != n + extra for a, n in zip(arrs, ns)):
-                raise ValueError("lane kernel: a flight's input arrays disagree on its length")
-        if any(v.dtype != np.float64 or not v.flags.c_contiguous or v.shape != (n + 1,)
-               for v, n in zip(VW, ns)) or min(ns) < 1:
-            raise ValueError("lane kernel: wind arrays must be C-contiguous float64 of n + 1 samples")
+        if len(Xs) != L or len(inputs) != L or len(O) != L:
+            raise ValueError(f"lane kernel: expects {L} lanes")
         if C.shape != (self.nc, L) or C.dtype != np.float64 or not C.flags.c_contiguous:
             raise ValueError(f"lane kernel: constants {C.shape}, expected ({self.nc}, {L})")
-        npad = min(min(len(o) for o in O), min(len(x) for x in Xs) - 1)
-        ptr = ctypes.c_void_p * L
-        args = [ptr(*(a.ctypes.data for a in arrs)) for arrs in (Xs, P, VW, NZ, LAW)]
-        args += [(ctypes.c_int * L)(*ns), C.ctypes.data, ptr(*(a.ctypes.data for a in O))]
-        f = self.f
+
+        def arr(a, shape, what, dtype=np.float64):
+            if (not isinstance(a, np.ndarray) or a.dtype != dtype or not a.flags.c_contiguous
+                    or a.shape != shape):
+                raise ValueError(f"lane kernel: {what} must be a C-contiguous {np.dtype(dtype).name} array "
+                                 f"of shape {shape}, got {getattr(a, 'shape', None)} {getattr(a, 'dtype', type(a))}")
+            return a.ctypes.data
+
+        recs = (_Lane * L)()
+        npad = None
+        for r, x, li, o in zip(recs, Xs, inputs, O):
+            n = len(li.noise)
+            nnz, nk = len(li.sig_param), len(li.law_xp)
+            if n < 1 or nk < 1:
+                raise ValueError("lane kernel: a flight needs one period and one law row at least")
+            r.p0 = arr(li.p0, (n + 1, self.npar), "p0")
+            r.sig = arr(li.sig, (n + 1, nnz), "sig")
+            r.sp = arr(li.sig_param, (nnz,), "sig_param", np.intc)
+            if nnz and (li.sig_param.min() < 0 or li.sig_param.max() >= self.npar):
+                raise ValueError(f"lane kernel: sig_param outside [0, {self.npar})")
+            if li.dv is None:
+                r.dv, r.nnz = li.p0.ctypes.data, 0
+            else:
+                r.dv, r.nnz = arr(li.dv, (nnz,), "dv"), nnz
+            r.vw = arr(li.v_w, (n + 1,), "v_w")
+            r.nz = arr(li.noise, (n, self.n_noise), "noise")
+            r.vng = arr(li.v_ng, (max(len(li.v_ng), n),), "v_ng")
+            r.xp = arr(li.law_xp, (nk,), "law_xp")
+            r.fp = arr(li.law_fp, (nk, self.n_law), "law_fp")
+            r.slope = arr(li.law_slope, (nk - 1, self.n_law), "law_slope") if nk > 1 else li.law_fp.ctypes.data
+            r.nk, r.n = nk, n
+            if x.ndim != 2 or o.ndim != 2:
+                raise ValueError("lane kernel: Xs and O must be 2-D")
+            r.xs = arr(x, (len(x), self.nX), "Xs")
+            r.o = arr(o, (len(o), self.nout), "O")
+            npad = min(len(o), len(x) - 1) if npad is None else min(npad, len(o), len(x) - 1)
+        keep = (recs, Xs, inputs, C, O)  # the arrays stay alive with run
+        f, pr, pc = self.f, ctypes.addressof(recs), C.ctypes.data
 
         def run(k0: int, nper: int) -> None:
             if k0 < 0 or k0 + nper > npad:
                 raise ValueError(f"lane kernel: periods {k0}..{k0 + nper - 1} outside the arrays ({npad})")
-            if f(k0, nper, *args) != 0:  # pragma: no cover
+            if f(k0, nper, pr, pc) != 0 or keep is None:  # pragma: no cover
                 raise RuntimeError("lane kernel failed")
 
         return run
