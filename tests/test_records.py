@@ -302,3 +302,22 @@ def test_mission_digest_covers_every_data_file_of_the_folder(tmp_path):
     rows[k] = rows[k].replace(rows[k].split(",")[1], rows[k].split(",")[1] + "1", 1)  # one digit more on w
     rule.write_text("\n".join(rows) + "\n")
     assert mission_digest(vegasim.load_mission(dst)) != d0
+
+
+def test_bending_mode_outside_the_rk4_region_names_the_mode(mission):
+    """A 40 ms sub-step leaves bending mode 2 (stiffened by its flag: up to 75 rad/s late in the
+    flight, h omega 3.0 > 2.83 on the imaginary axis) outside the RK4 region, the actuator (its
+    flag at -1) inside: the flight says so, and its reading of the dispersed bending columns gives
+    the same note as :func:`integration_check` on the full parameter rows."""
+    from vegasim.controller import pole_placement_schedule
+    from vegasim.sim import _flight as S
+    from vegasim.sim import integration_check
+
+    delta = {"omega_q": 0.5, "TVC": -1.0, "dTc": 0.3}
+    su = S._setup(mission, pole_placement_schedule(mission), None, delta, 0, 2, 0.04, 1.0, mission.burn_time,
+                  None, 0.0, None)
+    note = integration_check(mission, delta, 2, 0.04, su.p, su.grid["names"])
+    assert "bending mode 2" in note and "40 ms" in note
+    r = vegasim.simulate(mission, pole_placement_schedule(mission), delta=delta, dt=0.04)
+    assert r.status == "numerical" and r.note == note
+    assert integration_check(mission, delta, 2, 0.01, su.p, su.grid["names"]) == ""

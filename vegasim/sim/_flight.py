@@ -55,7 +55,7 @@ from ..mission import FLAGS, Mission, load_mission
 from ..plant import T_START, actuator_parameters, build_model, check_delta, state_names
 from ._kernel import CHUNK, N_BUFFER, N_SUB, controller_coefficients, flight_kernel
 from ._lanes import lane_kernel
-from ._setup import _Setup, _grid, _interp_rows, _lane_input, _p_column, _p_value, _setup  # noqa: F401 (the tests' names)
+from ._setup import _grid, _interp_rows, _lane_input, _p_column, _p_value, _Setup, _setup  # noqa: F401 (tests)
 
 __all__ = ["DIVERGENCE_LIMITS", "FlightResult", "integration_check", "portable_wind", "simulate",
            "simulate_many"]
@@ -383,11 +383,20 @@ def integration_check(m: Mission, delta: Mapping[str, float], modes: int, h: flo
     """
     parts = []
     if p is not None and names is not None:
-        for i in range(1, modes + 1):
-            w, z = p[:, names.index(f"omega_{i}")], p[:, names.index(f"zeta_{i}")]
-            k = int(np.argmax(w))
-            parts.append((f"bending mode {i}", float(w[k]), float(z[k])))
+        parts = _stiffest_modes(modes, names, lambda j: p[:, j], lambda j, k: p[k, j])
     return _integration_note(m, delta, h, parts)
+
+
+def _stiffest_modes(modes: int, names, column, element) -> list:
+    """Each bending mode at its stiffest along the flight, ``[(what, omega, zeta)]``: ``omega_i``
+    at its largest and ``zeta_i`` there, read with ``column(j)`` and ``element(j, k)`` of the
+    parameters (``names`` their order)."""
+    parts = []
+    for i in range(1, modes + 1):
+        w = column(names.index(f"omega_{i}"))
+        k = int(np.argmax(w))
+        parts.append((f"bending mode {i}", float(w[k]), float(element(names.index(f"zeta_{i}"), k))))
+    return parts
 
 
 def _integration_note(m: Mission, delta: Mapping[str, float], h: float, parts: list) -> str:
@@ -602,11 +611,7 @@ def _finish(m: Mission, pr: _Prepared, Xs: np.ndarray, Os: np.ndarray, used: str
     # a sub-step outside the RK4 stability region of a stiff part invalidates the flight even when
     # the actuator limits keep the states bounded: "numerical", diverged or not
     if used != "scipy":
-        parts = []  # each bending mode at its stiffest along the flight (integration_check's reading of p)
-        for i in range(1, modes + 1):
-            w = su.column(names.index(f"omega_{i}"))
-            k = int(np.argmax(w))
-            parts.append((f"bending mode {i}", float(w[k]), _p_value(su.grid, su.dv, names.index(f"zeta_{i}"), k)))
+        parts = _stiffest_modes(modes, names, su.column, lambda j, k: _p_value(su.grid, su.dv, j, k))
         note = _integration_note(m, pr.d, T / n_sub, parts)
     if j is not None or nrow < len(su.t) - 1:
         status = "diverged"
