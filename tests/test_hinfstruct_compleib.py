@@ -255,3 +255,59 @@ def test_ipopt_epigraph_reaches_the_sqp_optimum_with_the_same_result():
     assert [np.array_equal(x.K0, y.K0) for x, y in zip(a.starts, b.starts)] == [True, True]
     with pytest.raises(ValueError, match="solver"):
         hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=1, solver="bfgs")
+
+
+def test_peer_ends_cleanly_where_the_rightmost_eigenvalue_is_defective():
+    """COMPleib FS at the zero gain: the open loop's rightmost eigenvalue is defective (``w' v = 0``),
+    its abscissa gradient not finite. The peer's stabilisation phase used to carry the NaN into
+    its next trial point and raise inside ``scipy.linalg.eig`` (the strong reference stopped on
+    it); a non-finite point is now refused like an unstable one and the start ends with a status."""
+    import peer
+
+    from synthesis.hinfstruct import auto_gain_scale
+
+    pr = problems.load("FS")
+    sc = auto_gain_scale(pr.P, pr.nmeas, pr.ncon)
+    loop = peer._Loop(pr.P, pr.nmeas, pr.ncon)
+    a, G = loop.abscissa(np.zeros(sc.shape))
+    assert a == np.inf and G is None  # refused, not NaN
+    r = peer.hifoo_bfgs(pr.P, pr.nmeas, pr.ncon, np.zeros(sc.shape), sc, cpumax=10.0)
+    assert r.status == "stabilisation failed" and r.gamma == np.inf
+
+
+def test_reference_combine_keeps_the_problems_of_an_earlier_combined_file(tmp_path):
+    """``reference.py --combine FILE`` into an existing file: problems whose per-problem file is gone
+    keep their entries (values, gains, certificates, start statistics); the new ones are added;
+    a file made with other settings is refused."""
+    import json
+
+    import reference
+
+    def row(name, value, certified=True):
+        return {"problem": name, "nx": 2, "starts": 100, "seed": 2027, "polish": 5,
+                "scale_exp": list(reference.SCALE_EXP), "cpumax_per_start": 60.0, "gammas": [value, 2 * value],
+                "status": ["converged"] * 2, "time_limited": 0, "gain": [[value]], "value": value,
+                "certificate": {"value": value, "certified": certified}, "within_1pct": 1, "time": 1.5}
+
+    out, dest = tmp_path / "rows", tmp_path / "reference.json"
+    out.mkdir()
+    for n, v in (("A", 1.0), ("B", 2.0)):
+        (out / f"{n}.json").write_text(json.dumps(row(n, v, certified=(n == "A"))))
+    reference.combine(out, dest, ["A", "B", "C"])
+    first = json.loads(dest.read_text())
+    assert first["values"] == {"A": 1.0} and first["uncertified"] == {"B": 2.0} and first["unfinished"] == ["C"]
+    for n in ("A", "B"):
+        (out / f"{n}.json").unlink()
+    (out / "C.json").write_text(json.dumps(row("C", 3.0)))
+    reference.combine(out, dest, ["A", "B", "C"])
+    both = json.loads(dest.read_text())
+    assert both["values"] == {"A": 1.0, "C": 3.0} and both["uncertified"] == {"B": 2.0}
+    assert both["unfinished"] == [] and both["what"] == first["what"]
+    for key in ("gains", "certificates", "starts_within_1pct", "start_values", "time"):
+        assert both[key]["A"] == first[key]["A"] and set(both[key]) == {"A", "B", "C"}
+    other = row("D", 4.0)
+    other["starts"] = 20
+    (out / "D.json").write_text(json.dumps(other))
+    with pytest.raises(SystemExit, match="other settings"):
+        reference.combine(out, dest, ["A", "B", "C", "D"])
+    assert json.loads(dest.read_text()) == both  # refused before writing

@@ -62,12 +62,19 @@ class _Loop:
                 self.C1 + self.D12 @ K @ self.C2, self.D11 + self.D12 @ K @ self.D21)
 
     def abscissa(self, K):
-        """Spectral abscissa and its gradient in ``K`` (rightmost eigenvalue)."""
+        """Spectral abscissa and its gradient in ``K`` (rightmost eigenvalue); ``(inf, None)``
+        where either is not finite (gains that overflowed, or a defective rightmost eigenvalue,
+        ``w' v = 0``: COMPleib FS), so that the line search steps back instead of carrying NaN."""
         Acl = self.matrices(K)[0]
+        if not np.all(np.isfinite(Acl)):
+            return np.inf, None
         lam, vl, vr = sla.eig(Acl, left=True, right=True)
         k = int(np.argmax(lam.real))
         w, v = vl[:, k], vr[:, k]
-        G = np.real(np.outer(w.conj() @ self.B2, self.C2 @ v) / (w.conj() @ v))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            G = np.real(np.outer(w.conj() @ self.B2, self.C2 @ v) / (w.conj() @ v))
+        if not np.all(np.isfinite(G)):
+            return np.inf, None
         return float(lam[k].real), G
 
     def hinf(self, K):
@@ -75,7 +82,7 @@ class _Loop:
         ``(inf, None)`` for an unstable loop."""
         Acl, Bcl, Ccl, Dcl = self.matrices(K)
         n = Acl.shape[0]
-        if np.max(np.linalg.eigvals(Acl).real) >= 0:
+        if not all(np.all(np.isfinite(M)) for M in (Acl, Bcl, Ccl, Dcl)) or np.max(np.linalg.eigvals(Acl).real) >= 0:
             return np.inf, None
         try:
             g, fpk = ab13dd("C", "I", "S", "D", n, Bcl.shape[1], Ccl.shape[0], Acl, np.eye(n), Bcl, Ccl, Dcl, 1e-7)
@@ -83,7 +90,10 @@ class _Loop:
             return np.inf, None
         w = float(np.real(fpk))
         if np.isfinite(w) and w >= 0:
-            R = np.linalg.solve(1j * w * np.eye(n) - Acl, np.hstack([Bcl, self.B2]))
+            try:
+                R = np.linalg.solve(1j * w * np.eye(n) - Acl, np.hstack([Bcl, self.B2]))
+            except np.linalg.LinAlgError:  # the peak on a pole to working precision (COMPleib CSE2)
+                return np.inf, None
             T = Dcl + Ccl @ R[:, :Bcl.shape[1]]
             Tu = self.D12 + Ccl @ R[:, Bcl.shape[1]:]
             Ty = self.D21 + self.C2 @ R[:, :Bcl.shape[1]]
@@ -186,7 +196,7 @@ def hifoo_bfgs(P, nmeas: int, ncon: int, K0: np.ndarray, scale: np.ndarray, *, m
 
     def f_alpha(x):
         a, G = loop.abscissa(K_of(x))
-        return a, (G * scale).ravel()
+        return a, (None if G is None else (G * scale).ravel())
 
     it_tot, nev_tot = 0, 0
     a0 = f_alpha(x0)[0]

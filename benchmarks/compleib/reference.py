@@ -131,14 +131,21 @@ def run_problem(name: str, starts: int, seed: int, polish: int, cpumax: float) -
     pr = problems.load(name)
     sc = auto_gain_scale(pr.P, pr.nmeas, pr.ncon)
     K0s = starting_gains(name, sc.shape, sc, starts, seed)
-    runs = [peer_mod.hifoo_bfgs(pr.P, pr.nmeas, pr.ncon, K0, sc, cpumax=cpumax) for K0 in K0s]
+    def run(K0, **kw):
+        # a start on which the peer raises is a failed start with its error, not a failed problem
+        try:
+            return peer_mod.hifoo_bfgs(pr.P, pr.nmeas, pr.ncon, K0, sc, cpumax=cpumax, **kw)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            return peer_mod.PeerResult(np.asarray(K0, float), np.inf, 0, 0, 0.0,
+                                       f"raised {type(exc).__name__}: {exc}"[:120])
+
+    runs = [run(K0) for K0 in K0s]
     gam = np.array([r.gamma for r in runs])
     order = [int(i) for i in np.argsort(gam) if np.isfinite(gam[i])][:polish]
     polished = {}
     for i in order:
         r = runs[i]
-        p = peer_mod.hifoo_bfgs(pr.P, pr.nmeas, pr.ncon, r.K, sc, maxit=5000, normtol=1e-6, evaldist=1e-6,
-                                cpumax=cpumax)
+        p = run(r.K, maxit=5000, normtol=1e-6, evaldist=1e-6)
         polished[i] = p if np.isfinite(p.gamma) and p.gamma <= r.gamma else r
     row = {"problem": name, "nx": pr.nx, "starts": starts, "seed": seed, "polish": polish,
            "scale_exp": list(SCALE_EXP), "cpumax_per_start": cpumax,
@@ -175,25 +182,60 @@ def _job(args):
     return row
 
 
+#: the per-problem fields of the combined file (``--combine``), and the row field each comes from
+_STORED = {"gains": "gain", "certificates": "certificate", "starts_within_1pct": "within_1pct",
+           "start_values": "gammas", "time": "time"}
+
+
+def _rows_of_store(store: dict) -> dict:
+    """The per-problem rows kept in a combined file (what :func:`combine` needs of each), so that
+    a later ``--combine`` into the same file keeps the problems whose per-problem files are gone
+    (a scratch folder of another machine)."""
+    rows = {}
+    for n in store.get("gains", {}):
+        row = {field: store[key][n] for key, field in _STORED.items() if n in store.get(key, {})}
+        row["value"] = store["values"].get(n, store.get("uncertified", {}).get(n, float("inf")))
+        rows[n] = row
+    return rows
+
+
+def _what(row: dict) -> str:
+    """The settings line of the combined file, from one problem's row."""
+    return (f"HIFOO-style BFGS peer (benchmarks/compleib/peer.py) from {row['starts']} starts per problem "
+            f"(the zero gain and auto_gain_scale * N(0,1) * 10**U{tuple(row['scale_exp'])}, seed "
+            f"{row['seed']} and the problem name), the best {row['polish']} polished (normtol = evaldist = "
+            "1e-6); value = the larger of AB13DD (tol 1e-10) and synthesis.norms.hinf_norm at the best gain; "
+            "certificate: abscissa < 0, bounded-real Hamiltonian bracket (1 -+ 1e-3) gamma, dense sweep "
+            "(benchmarks/compleib/reference.py)")
+
+
 def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
+    """Gather the per-problem files of ``out`` into ``dest``. A problem without a file in ``out``
+    keeps its entry of an existing ``dest`` (the same settings: checked on the ``what`` line)."""
     rows = {}
     missing = []
+    kept = _rows_of_store(json.loads(dest.read_text())) if dest.is_file() else {}
+    old_what = json.loads(dest.read_text())["what"] if dest.is_file() else None
     for n in names:
         f = out / f"{n}.json"
         if f.is_file():
             rows[n] = json.loads(f.read_text())
+        elif n in kept:
+            rows[n] = kept[n]
         else:
             missing.append(n)
     if missing:
         print(f"combine: {len(missing)} problem(s) not finished: {' '.join(missing)}")
-    first = next(iter(rows.values()))
+    fresh = [r for r in rows.values() if "starts" in r]
+    if not fresh:
+        print(f"combine: no per-problem file in {out}: {dest} left as it is")
+        return
+    whats = {_what(r) for r in fresh} | ({old_what} if old_what is not None else set())
+    if len(whats) > 1:
+        raise SystemExit(f"combine: the problems of {out}{' and ' + str(dest) if old_what else ''} were made "
+                         f"with other settings ({' | '.join(sorted(whats))}); combine into a new file")
     store = {
-        "what": (f"HIFOO-style BFGS peer (benchmarks/compleib/peer.py) from {first['starts']} starts per problem "
-                 f"(the zero gain and auto_gain_scale * N(0,1) * 10**U{tuple(first['scale_exp'])}, seed "
-                 f"{first['seed']} and the problem name), the best {first['polish']} polished (normtol = evaldist = "
-                 "1e-6); value = the larger of AB13DD (tol 1e-10) and synthesis.norms.hinf_norm at the best gain; "
-                 "certificate: abscissa < 0, bounded-real Hamiltonian bracket (1 -+ 1e-3) gamma, dense sweep "
-                 "(benchmarks/compleib/reference.py)"),
+        "what": _what(fresh[0]),
         "values": {n: r["value"] for n, r in rows.items() if r["certificate"] and r["certificate"]["certified"]},
         "uncertified": {n: r["value"] for n, r in rows.items() if not (r["certificate"] and r["certificate"]["certified"])},
         "gains": {n: r["gain"] for n, r in rows.items()},

@@ -1,0 +1,155 @@
+"""A second reference for ``bench_compleib.py``: :func:`synthesis.hinfstruct` itself from many seeds.
+
+The peer's 100 starts (``reference.py``) miss basins that hinfstruct's SQP finds (COMPleib ROC3:
+the peer's best 52039, hinfstruct from another seed 2056). For every problem this script runs
+``hinfstruct(P, nmeas, ncon, starts=5, seed=s)`` for each seed of ``--seeds`` (default 1-8: 40
+starts, none of them the benchmark's own seed 0), keeps the lowest *certified* result
+(``success``) and checks it as ``verify.py`` does, on the raw COMPleib matrices and without
+hinfstruct's evaluator or ``synthesis.norms``: the closed loop's abscissa is negative, the
+bounded-real Hamiltonian has an imaginary-axis eigenvalue at ``(1 - 1e-3) gamma`` and none at
+``(1 + 1e-3) gamma``, a dense sweep gives a third value. Only certified values enter ``values``.
+
+One job per problem (``--jobs`` at a time, one BLAS thread each), each written to
+``--out DIR/<NAME>.json`` when it finishes and skipped on a re-run (resumable); ``--combine FILE``
+gathers them (``values``, ``gains``, ``certificates``, per-seed gammas), the form
+``bench_compleib.py --reference`` reads::
+
+    python benchmarks/compleib/multiseed.py --jobs 2 --out results/_scratch/compleib_multiseed \\
+        | tee results/benchmarks/compleib_multiseed.log
+    python benchmarks/compleib/multiseed.py --out results/_scratch/compleib_multiseed \\
+        --combine benchmarks/compleib/multiseed.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parents[1]))
+
+#: the default seeds (the benchmark's own run is seed 0)
+SEEDS = tuple(range(1, 9))
+
+
+def run_problem(name: str, seeds) -> dict:
+    """The best certified hinfstruct result of ``name`` over ``seeds`` (a JSON-ready dict)."""
+    import threadpoolctl
+
+    threadpoolctl.threadpool_limits(1)
+    import numpy as np
+
+    import problems
+    import verify
+    from synthesis import hinfstruct
+
+    t0 = time.perf_counter()
+    pr = problems.load(name)
+    per_seed = {}
+    best = None
+    for s in seeds:
+        ts = time.perf_counter()
+        try:
+            r = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=int(s))
+        except Exception as exc:  # a raise is recorded, not fatal to the other seeds
+            per_seed[str(s)] = {"gamma": float("inf"), "success": False, "time": time.perf_counter() - ts,
+                                "error": f"{type(exc).__name__}: {exc}"[:160]}
+            continue
+        per_seed[str(s)] = {"gamma": float(r.gamma), "success": bool(r.success), "time": time.perf_counter() - ts}
+        if r.success and np.isfinite(r.gamma) and (best is None or r.gamma < best[1]):
+            best = (int(s), float(r.gamma), np.asarray(r.K, float))
+    row = {"problem": name, "nx": pr.nx, "seeds": [int(s) for s in seeds], "starts_per_seed": 5, "per_seed": per_seed}
+    if best is not None:
+        s, g, K = best
+        try:
+            cert = verify.certificate(name, K, g)
+            ok = verify.certified(cert)
+        except (ValueError, np.linalg.LinAlgError, ArithmeticError) as exc:
+            cert, ok = {"error": f"{type(exc).__name__}: {exc}"[:200]}, False
+        row.update(best_seed=s, value=g, gain=K.tolist(), certificate=cert, certified=ok)
+    else:
+        row.update(best_seed=None, value=float("inf"), gain=None, certificate=None, certified=False)
+    row["time"] = time.perf_counter() - t0
+    return row
+
+
+def _job(args):
+    name, out, seeds = args
+    row = run_problem(name, seeds)
+    path = pathlib.Path(out) / f"{name}.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(row, indent=1) + "\n")
+    tmp.replace(path)  # atomic: a file that exists is a finished problem
+    return row
+
+
+def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
+    rows, missing = {}, []
+    for n in names:
+        f = out / f"{n}.json"
+        if f.is_file():
+            rows[n] = json.loads(f.read_text())
+        else:
+            missing.append(n)
+    if not rows:
+        raise SystemExit(f"combine: no per-problem file in {out}")
+    seeds = sorted({tuple(r["seeds"]) for r in rows.values()})
+    if len(seeds) > 1:
+        raise SystemExit(f"combine: the problems of {out} were run with other seeds ({seeds}); combine apart")
+    store = {
+        "what": (f"synthesis.hinfstruct, 5 starts from each seed of {list(seeds[0])} (benchmarks/compleib/multiseed.py), "
+                 "the lowest certified result (success) per problem, with its gain and an independent certificate "
+                 "(benchmarks/compleib/verify.py: abscissa < 0, bounded-real Hamiltonian bracket (1 -+ 1e-3) gamma, "
+                 "dense sweep); only certified values in 'values'"),
+        "values": {n: r["value"] for n, r in rows.items() if r["certified"]},
+        "uncertified": {n: r["value"] for n, r in rows.items() if not r["certified"]},
+        "best_seed": {n: r["best_seed"] for n, r in rows.items()},
+        "gains": {n: r["gain"] for n, r in rows.items()},
+        "certificates": {n: r["certificate"] for n, r in rows.items()},
+        "per_seed": {n: r["per_seed"] for n, r in rows.items()},
+        "time": {n: r["time"] for n, r in rows.items()},
+        "unfinished": missing,
+    }
+    dest.write_text(json.dumps(store, indent=1, allow_nan=True) + "\n")
+    print(f"written {dest}: {len(store['values'])} certified values, {len(store['uncertified'])} without"
+          + (f"; {len(missing)} unfinished: {' '.join(missing)}" if missing else ""))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-states", type=int, default=60)
+    ap.add_argument("--problems", nargs="*", default=None)
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--out", type=pathlib.Path, required=True, help="folder of the per-problem results")
+    ap.add_argument("--combine", type=pathlib.Path, default=None, help="gather --out into this JSON and stop")
+    a = ap.parse_args(argv)
+    import problems
+
+    names = a.problems or problems.names(a.max_states)
+    a.out.mkdir(parents=True, exist_ok=True)
+    if a.combine:
+        combine(a.out, a.combine, names)
+        return
+    todo = [n for n in names if not (a.out / f"{n}.json").is_file()]
+    print(f"multiseed: {len(todo)} of {len(names)} problems to run ({len(names) - len(todo)} done in {a.out}), "
+          f"seeds {a.seeds}, 5 starts each, {a.jobs} job(s), one BLAS thread each; started "
+          f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load average {os.getloadavg()[0]:.2f}", flush=True)
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
+        for fut in as_completed([ex.submit(_job, (n, str(a.out), a.seeds)) for n in todo]):
+            row = fut.result()
+            gs = [v["gamma"] for v in row["per_seed"].values()]
+            print(f"{row['problem']:10s} {row['nx']:3d}  best {row['value']:12.6g} (seed {row['best_seed']})  "
+                  f"certified {row['certified']}  seeds' gamma max/min {max(gs) / min(gs) if min(gs) > 0 else float('nan'):9.4g}"
+                  f"  {row['time']:7.1f} s", flush=True)
+    print(f"finished {time.strftime('%Y-%m-%d %H:%M:%S %Z')}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
