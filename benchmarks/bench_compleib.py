@@ -8,8 +8,10 @@ starts, seed 0, and, from the *same* random starts, the Python peer
 :func:`benchmarks.compleib.peer.hifoo_bfgs` (HIFOO's nonsmooth BFGS on the exact norm, its
 defaults). Per problem: ``gamma`` (exact), the best known value (the lowest of the published
 ones in ``compleib/published.json``, this run's, and the stored references: by default the
-issue's values ``compleib/issue10_values.json`` and the certified values that hinfstruct found
-below all others, ``compleib/verified.json``), the
+issue's values ``compleib/issue10_values.json``, the certified values that hinfstruct found
+below all others, ``compleib/verified.json``, the strong reference ``compleib/reference.json``
+(the peer from 100 starts, ``compleib/reference.py``) and the second reference
+``compleib/multiseed.json`` (hinfstruct from seeds 1-8, ``compleib/multiseed.py``)), the
 ratio, the time, ``success``, and the same for the peer. Summary: problems within 1 % of the
 best known, failures by class, median time per problem by size, time and gamma ratios against
 the peer.
@@ -148,7 +150,8 @@ def main(argv=None) -> None:
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--reference", type=pathlib.Path, nargs="*",
                     default=[p for p in (HERE / "compleib" / "issue10_values.json", HERE / "compleib" / "verified.json",
-                                         HERE / "compleib" / "reference.json") if p.is_file()],
+                                         HERE / "compleib" / "reference.json", HERE / "compleib" / "multiseed.json")
+                             if p.is_file()],
                     help="stored best values (JSON with a 'values' mapping), e.g. a --write-reference run")
     ap.add_argument("--write-reference", type=pathlib.Path, default=None)
     ap.add_argument("--reference-starts", type=int, default=20)

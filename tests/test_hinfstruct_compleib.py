@@ -311,3 +311,46 @@ def test_reference_combine_keeps_the_problems_of_an_earlier_combined_file(tmp_pa
     with pytest.raises(SystemExit, match="other settings"):
         reference.combine(out, dest, ["A", "B", "C", "D"])
     assert json.loads(dest.read_text()) == both  # refused before writing
+
+
+def test_multiseed_reference_keeps_the_lowest_certified_seed_with_its_certificate(tmp_path):
+    """``multiseed.py``: the lowest certified result over the seeds, re-checked independently
+    (``verify.certificate`` on the raw matrices), combined into the file ``bench_compleib`` reads."""
+    import json
+
+    import multiseed
+    import verify
+
+    row = multiseed._job(("AC4", str(tmp_path), [1, 2]))
+    pr = problems.load("AC4")
+    gammas = {s: hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=s).gamma for s in (1, 2)}
+    assert {int(s): v["gamma"] for s, v in row["per_seed"].items()} == gammas  # the library's own results
+    assert row["value"] == min(gammas.values()) and row["best_seed"] == min(gammas, key=gammas.get)
+    assert row["certified"] and verify.certified(row["certificate"])
+    # the certificate's sweep, a lower bound from 40001 points, within the Hamiltonian bracket of it
+    assert row["certificate"]["sweep_peak_1e-8_1e8_40001"] <= row["value"] * (1 + verify.BRACKET)
+    multiseed.combine(tmp_path, tmp_path / "multiseed.json", ["AC4", "AC5"])
+    store = json.loads((tmp_path / "multiseed.json").read_text())
+    assert store["values"] == {"AC4": row["value"]} and store["unfinished"] == ["AC5"]
+
+
+def test_start_spread_variants_scale_only_the_unbounded_starts_by_the_recorded_draws(monkeypatch):
+    """``start_spread.py`` wraps ``random_x``: the ``entry`` variant multiplies each start entry by
+    ``10**(-2 + 2.5 u)``, ``u`` the uniform draw ``random_x`` makes anyway, so that the starts differ
+    from hinfstruct's by exactly that factor (the normal draws, the stream and the other starts
+    unchanged); the test restores the class afterwards."""
+    import start_spread
+
+    from synthesis.tunable import CompiledController
+
+    monkeypatch.setattr(CompiledController, "random_x", CompiledController.random_x)
+    monkeypatch.setattr(CompiledController, "_spread", None, raising=False)
+    pr = problems.load("AC4")
+    base = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=3, seed=0)
+    start_spread._patch("entry")
+    spread = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=3, seed=0)
+    rng = np.random.default_rng(0)
+    for b, s in zip(base.starts, spread.starts):
+        rng.standard_normal(b.K0.size)
+        u = rng.uniform(size=b.K0.size)
+        np.testing.assert_allclose(s.K0.ravel(), b.K0.ravel() * 10 ** (-2 + 2.5 * u), rtol=1e-12)
