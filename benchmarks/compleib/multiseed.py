@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import pathlib
 import sys
 import time
@@ -31,6 +30,8 @@ import time
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parents[1]))
+
+import reference
 
 #: the default seeds (the benchmark's own run is seed 0)
 SEEDS = tuple(range(1, 9))
@@ -42,9 +43,9 @@ def run_problem(name: str, seeds) -> dict:
 
     threadpoolctl.threadpool_limits(1)
     import numpy as np
-
     import problems
     import verify
+
     from synthesis import hinfstruct
 
     t0 = time.perf_counter()
@@ -55,7 +56,7 @@ def run_problem(name: str, seeds) -> dict:
         ts = time.perf_counter()
         try:
             r = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=int(s))
-        except Exception as exc:  # a raise is recorded, not fatal to the other seeds
+        except Exception as exc:  # noqa: BLE001  (a raise is recorded, not fatal to the other seeds)
             per_seed[str(s)] = {"gamma": float("inf"), "success": False, "time": time.perf_counter() - ts,
                                 "error": f"{type(exc).__name__}: {exc}"[:160]}
             continue
@@ -80,11 +81,15 @@ def run_problem(name: str, seeds) -> dict:
 def _job(args):
     name, out, seeds = args
     row = run_problem(name, seeds)
-    path = pathlib.Path(out) / f"{name}.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(row, indent=1) + "\n")
-    tmp.replace(path)  # atomic: a file that exists is a finished problem
+    reference.write_row(out, row)
     return row
+
+
+def _line(row: dict) -> str:
+    gs = [v["gamma"] for v in row["per_seed"].values()]
+    spread = max(gs) / min(gs) if min(gs) > 0 else float("nan")
+    return (f"{row['problem']:10s} {row['nx']:3d}  best {row['value']:12.6g} (seed {row['best_seed']})  "
+            f"certified {row['certified']}  seeds' gamma max/min {spread:9.4g}  {row['time']:7.1f} s")
 
 
 def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
@@ -121,34 +126,17 @@ def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--max-states", type=int, default=60)
-    ap.add_argument("--problems", nargs="*", default=None)
+    reference.add_common_args(ap)
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
-    ap.add_argument("--jobs", type=int, default=1)
-    ap.add_argument("--out", type=pathlib.Path, required=True, help="folder of the per-problem results")
-    ap.add_argument("--combine", type=pathlib.Path, default=None, help="gather --out into this JSON and stop")
     a = ap.parse_args(argv)
-    import problems
-
-    names = a.problems or problems.names(a.max_states)
     a.out.mkdir(parents=True, exist_ok=True)
     if a.combine:
-        combine(a.out, a.combine, names)
-        return
-    todo = [n for n in names if not (a.out / f"{n}.json").is_file()]
-    print(f"multiseed: {len(todo)} of {len(names)} problems to run ({len(names) - len(todo)} done in {a.out}), "
-          f"seeds {a.seeds}, 5 starts each, {a.jobs} job(s), one BLAS thread each; started "
-          f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load average {os.getloadavg()[0]:.2f}", flush=True)
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+        import problems
 
-    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        for fut in as_completed([ex.submit(_job, (n, str(a.out), a.seeds)) for n in todo]):
-            row = fut.result()
-            gs = [v["gamma"] for v in row["per_seed"].values()]
-            print(f"{row['problem']:10s} {row['nx']:3d}  best {row['value']:12.6g} (seed {row['best_seed']})  "
-                  f"certified {row['certified']}  seeds' gamma max/min {max(gs) / min(gs) if min(gs) > 0 else float('nan'):9.4g}"
-                  f"  {row['time']:7.1f} s", flush=True)
-    print(f"finished {time.strftime('%Y-%m-%d %H:%M:%S %Z')}", flush=True)
+        combine(a.out, a.combine, a.problems or problems.names(a.max_states))
+        return
+    todo = reference.pending(a, "multiseed", f"seeds {a.seeds}, 5 starts each")
+    reference.run_jobs(_job, [(n, str(a.out), a.seeds) for n in todo], a.jobs, _line)
 
 
 if __name__ == "__main__":

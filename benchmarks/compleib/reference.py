@@ -172,14 +172,61 @@ def run_problem(name: str, starts: int, seed: int, polish: int, cpumax: float) -
     return row
 
 
+def write_row(out, row: dict) -> None:
+    """``out/<problem>.json``, atomically: a file that exists is a finished problem."""
+    path = pathlib.Path(out) / f"{row['problem']}.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(row, indent=1) + "\n")
+    tmp.replace(path)
+
+
+def add_common_args(ap: argparse.ArgumentParser) -> None:
+    """The options of a resumable per-problem run (this script, ``multiseed.py``)."""
+    ap.add_argument("--max-states", type=int, default=60)
+    ap.add_argument("--problems", nargs="*", default=None)
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--out", type=pathlib.Path, required=True, help="folder of the per-problem results")
+    ap.add_argument("--combine", type=pathlib.Path, default=None, help="gather --out into this JSON and stop")
+
+
+def pending(a, what: str, settings: str) -> list:
+    """The problems of ``a`` (``--problems`` or every one of ``--max-states``) without a file in
+    ``--out``, with the run's first line printed."""
+    import problems
+
+    names = a.problems or problems.names(a.max_states)
+    todo = [n for n in names if not (a.out / f"{n}.json").is_file()]
+    print(f"{what}: {len(todo)} of {len(names)} problems to run ({len(names) - len(todo)} done in {a.out}), "
+          f"{settings}, {a.jobs} job(s), one BLAS thread each; "
+          f"started {time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load average {os.getloadavg()[0]:.2f}", flush=True)
+    return todo
+
+
+def run_jobs(job, tasks: list, jobs: int, line) -> None:
+    """``job(task)`` for each task on ``jobs`` processes, each row's ``line(row)`` printed as it
+    finishes (not behind a slower one)."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        for fut in as_completed([ex.submit(job, t) for t in tasks]):
+            print(line(fut.result()), flush=True)
+    print(f"finished {time.strftime('%Y-%m-%d %H:%M:%S %Z')}", flush=True)
+
+
 def _job(args):
     name, out, starts, seed, polish, cpumax = args
     row = run_problem(name, starts, seed, polish, cpumax)
-    path = pathlib.Path(out) / f"{name}.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(row, indent=1) + "\n")
-    tmp.replace(path)  # atomic: a file that exists is a finished problem
+    write_row(out, row)
     return row
+
+
+def _line(row: dict) -> str:
+    import numpy as np
+
+    c = row["certificate"] or {}
+    return (f"{row['problem']:10s} {row['nx']:3d}  best {row['value']:12.6g}  certified {c.get('certified')}  "
+            f"starts within 1 %: {row['within_1pct']:3d}/{row['starts']}  finite "
+            f"{int(np.isfinite(row['gammas']).sum()):3d}  time-limited {row['time_limited']:2d}  {row['time']:7.1f} s")
 
 
 #: the per-problem fields of the combined file (``--combine``), and the row field each comes from
@@ -251,42 +298,20 @@ def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--max-states", type=int, default=60)
-    ap.add_argument("--problems", nargs="*", default=None)
+    add_common_args(ap)
     ap.add_argument("--starts", type=int, default=100)
     ap.add_argument("--seed", type=int, default=2027)
     ap.add_argument("--polish", type=int, default=5, help="best results polished with the tight stop")
     ap.add_argument("--cpumax", type=float, default=60.0, help="peer time limit per start [s]")
-    ap.add_argument("--jobs", type=int, default=1)
-    ap.add_argument("--out", type=pathlib.Path, required=True, help="folder of the per-problem results")
-    ap.add_argument("--combine", type=pathlib.Path, default=None, help="gather --out into this JSON and stop")
     a = ap.parse_args(argv)
-    import problems
-
-    names = a.problems or problems.names(a.max_states)
     a.out.mkdir(parents=True, exist_ok=True)
     if a.combine:
-        combine(a.out, a.combine, names)
+        import problems
+
+        combine(a.out, a.combine, a.problems or problems.names(a.max_states))
         return
-    todo = [n for n in names if not (a.out / f"{n}.json").is_file()]
-    print(f"reference: {len(todo)} of {len(names)} problems to run ({len(names) - len(todo)} done in {a.out}), "
-          f"{a.starts} starts, seed {a.seed}, polish {a.polish}, {a.jobs} job(s), one BLAS thread each; "
-          f"started {time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load average {os.getloadavg()[0]:.2f}", flush=True)
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    import numpy as np
-
-    jobs = [(n, str(a.out), a.starts, a.seed, a.polish, a.cpumax) for n in todo]
-    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        # each problem's line as it finishes (its file is written by the job), not behind a slower one
-        for fut in as_completed([ex.submit(_job, j) for j in jobs]):
-            row = fut.result()
-            c = row["certificate"] or {}
-            print(f"{row['problem']:10s} {row['nx']:3d}  best {row['value']:12.6g}  certified {c.get('certified')}  "
-                  f"starts within 1 %: {row['within_1pct']:3d}/{row['starts']}  finite "
-                  f"{int(np.isfinite(row['gammas']).sum()):3d}  time-limited {row['time_limited']:2d}  "
-                  f"{row['time']:7.1f} s", flush=True)
-    print(f"finished {time.strftime('%Y-%m-%d %H:%M:%S %Z')}", flush=True)
+    todo = pending(a, "reference", f"{a.starts} starts, seed {a.seed}, polish {a.polish}")
+    run_jobs(_job, [(n, str(a.out), a.starts, a.seed, a.polish, a.cpumax) for n in todo], a.jobs, _line)
 
 
 if __name__ == "__main__":

@@ -64,6 +64,7 @@ def run(name: str, variant: str, seed: int) -> dict:
 
     threadpoolctl.threadpool_limits(1)
     import problems
+
     from synthesis import hinfstruct
 
     _patch(variant)
