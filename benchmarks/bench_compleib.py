@@ -175,16 +175,19 @@ def main(argv=None) -> None:
     published = {k: v["value"] for k, v in json.loads((HERE / "compleib" / "published.json").read_text()).items()
                  if not k.startswith("_")}
     reference: dict = {}
+    basins: dict = {}  # per problem, the final value of each of the strong reference's random starts
     for f in a.reference or []:
-        for k, v in json.loads(f.read_text())["values"].items():
+        store = json.loads(f.read_text())
+        for k, v in store["values"].items():
             reference[k] = min(v, reference.get(k, np.inf))
+        basins.update(store.get("start_values", {}))
     if a.from_csv:
         df = pd.read_csv(a.from_csv, keep_default_na=False, na_values=[""])
         df["error"] = ["" if not isinstance(e, str) else e for e in df["error"]]
         df["best_known"] = [min([v for v in (g, pg, published.get(p, np.inf), reference.get(p, np.inf))
                                  if np.isfinite(v)], default=np.inf)
                             for p, g, pg in zip(df["problem"], df["gamma"], df["peer_gamma"])]
-        summary(df, "peer_gamma" not in df)
+        summary(df, "peer_gamma" not in df, basins, a.starts)
         return
     if a.write_reference:
         print(f"reference run: the peer from {a.reference_starts} starts on {len(names)} problems")
@@ -238,7 +241,7 @@ def main(argv=None) -> None:
     df = df.set_index("problem").loc[[n for n in names if n in set(df["problem"])]].reset_index()
     if a.csv:
         df.to_csv(a.csv, index=False, float_format="%.10g")
-    summary(df, a.no_peer)
+    summary(df, a.no_peer, basins, a.starts)
     print(f"\nwall time {time.perf_counter() - t_all:.0f} s")
 
 
@@ -251,7 +254,35 @@ def _ref_job(args):
     return run_problem(name, 1, seed, True, peer_starts=n, peer_cpumax=cpumax)
 
 
-def summary(df, no_peer: bool) -> None:
+def basin_model(df, within, nz, basins: dict, starts: int) -> str:
+    """What the strong reference's basin statistics predict for ``starts`` random starts: on each
+    problem with a nonzero optimum and stored start values, the share ``p`` of the reference's
+    starts that ended within 1 % of the best known, and ``1 - (1 - p)**starts`` the chance that at
+    least one of ``starts`` such starts does; their sum is the expected count within 1 %, the
+    Poisson-binomial tail the chance of reaching 95 %. A yardstick of how rare the best basins
+    are, beside hinfstruct's count on the same problems."""
+    import numpy as np
+
+    sel = [i for i in df.index if nz[i] and df.at[i, "problem"] in basins]
+    if not sel:
+        return ""
+    probs = []
+    for i in sel:
+        v = np.asarray(basins[df.at[i, "problem"]], float)
+        probs.append(float(np.mean(v <= 1.01 * df.at[i, "best_known"])) if v.size else 0.0)
+    hit = 1.0 - (1.0 - np.asarray(probs)) ** starts
+    dist = np.array([1.0])
+    for q in hit:
+        dist = np.convolve(dist, [1.0 - q, q])
+    need = int(np.ceil(0.95 * len(sel)))
+    rare = sum(p <= 0.03 for p in probs)
+    return (f"basin model: with the strong reference's basin shares, {starts} random starts of its method would "
+            f"come within 1 % on {hit.sum():.1f} of these {len(sel)} problems on average (P(>= {need}) = "
+            f"{dist[need:].sum():.2g}; the best basin from <= 3 of 100 of its starts on {rare}); hinfstruct: "
+            f"{int(sum(bool(within[i]) for i in sel))}")
+
+
+def summary(df, no_peer: bool, basins: dict | None = None, starts: int = 5) -> None:
     import numpy as np
 
     scale = df["plant_scale"].fillna(0.0) if "plant_scale" in df else 0.0 * df["gamma"]
@@ -270,6 +301,9 @@ def summary(df, no_peer: bool) -> None:
           f"({100 * within.sum() / max(fin.sum(), 1):.1f} %); on those with a nonzero optimum "
           f"{int((within & nz).sum())} of {int(nz.sum())} ({100 * (within & nz).sum() / max(nz.sum(), 1):.1f} %, "
           f"goal >= 95 %)")
+    line = basin_model(df, within, nz, basins or {}, starts)
+    if line:
+        print(line)
     reached = zero & (df["gamma"] <= 1e-6 * scale)
     print(f"optimum at 0 (best known <= 1e-6 plant_scale): {int(zero.sum())} problems"
           + (f" ({', '.join(df.loc[zero, 'problem'])})" if zero.any() else "")
