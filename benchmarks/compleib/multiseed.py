@@ -6,8 +6,9 @@ the peer's best 52039, hinfstruct from another seed 2056). For every problem thi
 starts, none of them the benchmark's own seed 0), keeps the lowest *certified* result
 (``success``) and checks it as ``verify.py`` does, on the raw COMPleib matrices and without
 hinfstruct's evaluator or ``synthesis.norms``: the closed loop's abscissa is negative, the
-bounded-real Hamiltonian has an imaginary-axis eigenvalue at ``(1 - 1e-3) gamma`` and none at
-``(1 + 1e-3) gamma``, a dense sweep gives a third value. Only certified values enter ``values``.
+bounded-real Hamiltonian has no imaginary-axis eigenvalue at ``(1 + 1e-3) gamma``, and the norm is
+reached at ``(1 - 1e-3) gamma`` (an imaginary-axis eigenvalue there, or the dense sweep's peak, a
+lower bound, at or above it: ``verify.certified(c, gamma)``). Only certified values enter ``values``.
 
 One job per problem (``--jobs`` at a time, one BLAS thread each), each written to
 ``--out DIR/<NAME>.json`` when it finishes and skipped on a re-run (resumable); ``--combine FILE``
@@ -68,7 +69,7 @@ def run_problem(name: str, seeds) -> dict:
         s, g, K = best
         try:
             cert = verify.certificate(name, K, g)
-            ok = verify.certified(cert)
+            ok = verify.certified(cert, g)
         except (ValueError, np.linalg.LinAlgError, ArithmeticError) as exc:
             cert, ok = {"error": f"{type(exc).__name__}: {exc}"[:200]}, False
         row.update(best_seed=s, value=g, gain=K.tolist(), certificate=cert, certified=ok)
@@ -93,11 +94,16 @@ def _line(row: dict) -> str:
 
 
 def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
+    import verify
+
     rows, missing = {}, []
     for n in names:
         f = out / f"{n}.json"
         if f.is_file():
             rows[n] = json.loads(f.read_text())
+            # the certificate judged again from its stored checks (the rule of verify.certified today)
+            c = rows[n]["certificate"]
+            rows[n]["certified"] = bool(c and "abscissa" in c and verify.certified(c, rows[n]["value"]))
         else:
             missing.append(n)
     if not rows:
@@ -108,8 +114,9 @@ def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
     store = {
         "what": (f"synthesis.hinfstruct, 5 starts from each seed of {list(seeds[0])} (benchmarks/compleib/multiseed.py), "
                  "the lowest certified result (success) per problem, with its gain and an independent certificate "
-                 "(benchmarks/compleib/verify.py: abscissa < 0, bounded-real Hamiltonian bracket (1 -+ 1e-3) gamma, "
-                 "dense sweep); only certified values in 'values'"),
+                 "(benchmarks/compleib/verify.py: abscissa < 0, bounded-real Hamiltonian clear at (1 + 1e-3) gamma, the "
+                 "norm reached at (1 - 1e-3) gamma by the Hamiltonian or the dense sweep's peak); only certified values "
+                 "in 'values'"),
         "values": {n: r["value"] for n, r in rows.items() if r["certified"]},
         "uncertified": {n: r["value"] for n, r in rows.items() if not r["certified"]},
         "best_seed": {n: r["best_seed"] for n, r in rows.items()},

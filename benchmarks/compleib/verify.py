@@ -69,9 +69,19 @@ def certificate(name: str, K: np.ndarray, gamma: float) -> dict:
             "sweep_peak_1e-8_1e8_40001": peak}
 
 
-def certified(c: dict) -> bool:
-    return bool(c["abscissa"] < 0 and c["hamiltonian_reached_at_(1-1e-3)gamma"]
-                and c["hamiltonian_clear_at_(1+1e-3)gamma"])
+def certified(c: dict, gamma: float | None = None) -> bool:
+    """Whether the checks of :func:`certificate` hold: a stable loop, the norm not exceeded at
+    ``(1 + 1e-3) gamma`` and reached at ``(1 - 1e-3) gamma``. With ``gamma`` given, "reached" may
+    also come from the sweep's peak (a lower bound of the norm: ``sigma_max`` at one frequency) at
+    or above ``(1 - 1e-3) gamma``: at a flat peak the Hamiltonian's eigenvalues just below the norm
+    sit on the imaginary axis only to within more than its ``1e-8`` relative test (COMPleib CM1,
+    NN1, ROC6: the sweep peak equal to gamma to 1e-9)."""
+    if not (c.get("abscissa", np.inf) < 0 and c.get("hamiltonian_clear_at_(1+1e-3)gamma", False)):
+        return False
+    reached = bool(c.get("hamiltonian_reached_at_(1-1e-3)gamma", False))
+    if gamma is not None and not reached:
+        reached = c.get("sweep_peak_1e-8_1e8_40001", -np.inf) >= (1 - BRACKET) * gamma
+    return bool(reached)
 
 
 def main(argv=None) -> None:
