@@ -354,3 +354,28 @@ def test_start_spread_variants_scale_only_the_unbounded_starts_by_the_recorded_d
         rng.standard_normal(b.K0.size)
         u = rng.uniform(size=b.K0.size)
         np.testing.assert_allclose(s.K0.ravel(), b.K0.ravel() * 10 ** (-2 + 2.5 * u), rtol=1e-12)
+
+
+def test_phases_script_records_every_pass_without_changing_the_result(tmp_path, monkeypatch):
+    """``phases.py`` wraps hinfstruct's three passes: every start's SQP pass is recorded, the
+    passes' times add up to no more than the whole, and the result is the library's own."""
+    import importlib
+    import json
+
+    import phases
+
+    api = importlib.import_module("synthesis.hinfstruct._api")
+    for f in ("_run_start", "_boundary_rerun", "_polish_start"):
+        monkeypatch.setattr(api, f, getattr(api, f))  # restored after the test
+    pr = problems.load("AC15")
+    gamma = hinfstruct(pr.P, pr.nmeas, pr.ncon, starts=5, seed=0).gamma
+    out = tmp_path / "phases.jsonl"
+    phases.run(out, ["AC15"])
+    row = json.loads(out.read_text())
+    assert row["gamma"] == gamma
+    assert sorted(p["i"] for p in row["phases"] if p["phase"] == "sqp") == [0, 1, 2, 3, 4]
+    assert {p["phase"] for p in row["phases"]} <= {"sqp", "rerun", "polish"}
+    assert 0 < sum(p["t"] for p in row["phases"]) <= row["time"]
+    # the polish never worsens the start it was given (its result is kept only when lower); a
+    # re-run may (a certified result is preferred to a lower uncertified one)
+    assert all(p["gout"] <= p["gin"] for p in row["phases"] if p["phase"] == "polish")
