@@ -83,9 +83,9 @@ def summary(out: pathlib.Path) -> None:
                                             f"the best in, {p['gout'] / best[p['phase']]:.3g}x out)")
     print(f"{len(rows)} problems, {tot:.1f} s in all: " + ", ".join(f"{k} {v:.1f} s ({100 * v / tot:.1f} %)"
                                                                   for k, v in by.items()))
-    for k in far:
-        print(f"{k} of starts more than {100 * (FAR - 1):.0f} % above the best entering it: {far[k]:.1f} s "
-              f"({100 * far[k] / tot:.1f} % of all); the problems whose best it gave: {', '.join(lost[k]) or 'none'}")
+    for k, t in far.items():
+        print(f"{k} of starts more than {100 * (FAR - 1):.0f} % above the best entering it: {t:.1f} s "
+              f"({100 * t / tot:.1f} % of all); the problems whose best it gave: {', '.join(lost[k]) or 'none'}")
 
 
 def main(argv=None) -> None:
