@@ -96,16 +96,11 @@ def _line(row: dict) -> str:
 def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
     import verify
 
-    rows, missing = {}, []
-    for n in names:
-        f = out / f"{n}.json"
-        if f.is_file():
-            rows[n] = json.loads(f.read_text())
-            # the certificate judged again from its stored checks (the rule of verify.certified today)
-            c = rows[n]["certificate"]
-            rows[n]["certified"] = bool(c and "abscissa" in c and verify.certified(c, rows[n]["value"]))
-        else:
-            missing.append(n)
+    rows, missing = reference.read_rows(out, names)
+    for r in rows.values():
+        # the certificate judged again from its stored checks (the rule of verify.certified today)
+        c = r["certificate"]
+        r["certified"] = bool(c and "abscissa" in c and verify.certified(c, r["value"]))
     if not rows:
         raise SystemExit(f"combine: no per-problem file in {out}")
     seeds = sorted({tuple(r["seeds"]) for r in rows.values()})
@@ -119,11 +114,8 @@ def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
                  "in 'values'"),
         "values": {n: r["value"] for n, r in rows.items() if r["certified"]},
         "uncertified": {n: r["value"] for n, r in rows.items() if not r["certified"]},
-        "best_seed": {n: r["best_seed"] for n, r in rows.items()},
-        "gains": {n: r["gain"] for n, r in rows.items()},
-        "certificates": {n: r["certificate"] for n, r in rows.items()},
-        "per_seed": {n: r["per_seed"] for n, r in rows.items()},
-        "time": {n: r["time"] for n, r in rows.items()},
+        **reference.per_problem(rows, {"best_seed": "best_seed", "gains": "gain", "certificates": "certificate",
+                                       "per_seed": "per_seed", "time": "time"}),
         "unfinished": missing,
     }
     dest.write_text(json.dumps(store, indent=1, allow_nan=True) + "\n")

@@ -256,21 +256,33 @@ def _what(row: dict) -> str:
             "(benchmarks/compleib/reference.py)")
 
 
-def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
-    """Gather the per-problem files of ``out`` into ``dest``. A problem without a file in ``out``
-    keeps its entry of an existing ``dest`` (the same settings: checked on the ``what`` line)."""
-    rows = {}
-    missing = []
-    kept = _rows_of_store(json.loads(dest.read_text())) if dest.is_file() else {}
-    old_what = json.loads(dest.read_text())["what"] if dest.is_file() else None
+def read_rows(out: pathlib.Path, names, kept: dict | None = None) -> tuple[dict, list]:
+    """The per-problem rows of ``names`` in ``out`` (a problem without a file takes its row from
+    ``kept`` if there), and the names found in neither."""
+    rows, missing = {}, []
     for n in names:
         f = out / f"{n}.json"
         if f.is_file():
             rows[n] = json.loads(f.read_text())
-        elif n in kept:
+        elif kept and n in kept:
             rows[n] = kept[n]
         else:
             missing.append(n)
+    return rows, missing
+
+
+def per_problem(rows: dict, fields: dict) -> dict:
+    """``{key: {problem: row[field]}}`` for each ``key: field`` of ``fields``: the per-problem
+    mappings of a combined file."""
+    return {key: {n: r[field] for n, r in rows.items()} for key, field in fields.items()}
+
+
+def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
+    """Gather the per-problem files of ``out`` into ``dest``. A problem without a file in ``out``
+    keeps its entry of an existing ``dest`` (the same settings: checked on the ``what`` line)."""
+    kept = _rows_of_store(json.loads(dest.read_text())) if dest.is_file() else {}
+    old_what = json.loads(dest.read_text())["what"] if dest.is_file() else None
+    rows, missing = read_rows(out, names, kept)
     if missing:
         print(f"combine: {len(missing)} problem(s) not finished: {' '.join(missing)}")
     fresh = [r for r in rows.values() if "starts" in r]
@@ -285,11 +297,7 @@ def combine(out: pathlib.Path, dest: pathlib.Path, names) -> None:
         "what": _what(fresh[0]),
         "values": {n: r["value"] for n, r in rows.items() if r["certificate"] and r["certificate"]["certified"]},
         "uncertified": {n: r["value"] for n, r in rows.items() if not (r["certificate"] and r["certificate"]["certified"])},
-        "gains": {n: r["gain"] for n, r in rows.items()},
-        "certificates": {n: r["certificate"] for n, r in rows.items()},
-        "starts_within_1pct": {n: r["within_1pct"] for n, r in rows.items()},
-        "start_values": {n: r["gammas"] for n, r in rows.items()},
-        "time": {n: r["time"] for n, r in rows.items()},
+        **per_problem(rows, _STORED),  # the fields _rows_of_store reads back
         "unfinished": missing,
     }
     dest.write_text(json.dumps(store, indent=1, allow_nan=True) + "\n")
